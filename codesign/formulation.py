@@ -4,28 +4,27 @@ A formulation turns the symbolic context of one step (:class:`codesign.problem.S
 decision variables, data window, plant matrices, helper expressions) into a
 :class:`codesign.problem.ProblemSpec` (residual and/or objective, constraints, bounds).
 
-Built-ins are the modules of the top-level package ``formulations/``; third-party packages
-add theirs through the entry-point group ``codesign.formulations`` (the entry point loads a
-module that calls :func:`register_formulation`, or a :class:`FormulationSpec`); an entry point
-that fails to load is skipped with a warning naming it. A new formulation is one small module:
-docs/formulations.md has a worked example (a proximal term on the previous step's w), which
-tests/test_formulations.py executes from the docs so that it cannot rot.
+The registry is a :class:`codesign.registry.Registry`: built-ins are the modules of the
+top-level package ``formulations/``; third-party packages add theirs through the entry-point
+group ``codesign.formulations`` (the entry point loads a module that calls
+:func:`register_formulation`, or a :class:`FormulationSpec`), under the same name as the one
+they register. A name clash with a built-in is refused unless the plug-in passes
+``replace=True``; an entry point that fails to load is skipped with a one-line warning naming
+it. A new formulation is one small module: docs/formulations.md has a worked example (a
+proximal term on the previous step's w), which tests/test_formulations.py executes from the
+docs so that it cannot rot.
 
 Its parameters come from the study table ``[imsmc.formulation_params]``.
 """
 
 from __future__ import annotations
 
-import importlib
-import pkgutil
-import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from importlib import metadata
 from typing import Any, Protocol, runtime_checkable
 
-from codesign.errors import ConfigError
 from codesign.params import parse_params
+from codesign.registry import Registry
 
 __all__ = [
     "ENTRY_POINT_GROUP",
@@ -69,64 +68,68 @@ class FormulationSpec:
     provenance: str = ""
 
 
-FORMULATIONS: dict[str, FormulationSpec] = {}
-_loaded = False
+FORMULATIONS: Registry[FormulationSpec] = Registry(
+    "formulation", FormulationSpec, ENTRY_POINT_GROUP, builtin=("formulations",), field="imsmc.formulation"
+)
 
 
 def register_formulation(
-    name: str, config: type = NoParams, description: str = "", provenance: str = ""
+    name: str, config: type = NoParams, description: str = "", provenance: str = "", replace: bool = False
 ) -> Callable[[Callable[[Any], Any]], Callable[[Any], Any]]:
-    """Decorator: register ``build(ctx) -> ProblemSpec`` under ``name``."""
+    """Decorator: register ``build(ctx) -> ProblemSpec`` under ``name``.
 
-    def deco(build: Callable[[Any], Any]) -> Callable[[Any], Any]:
-        FORMULATIONS[name] = FormulationSpec(
-            name, config, build, description or (build.__doc__ or "").strip(), provenance
-        )
-        return build
+    Parameters
+    ----------
+    name : str
+        The name studies use (``imsmc.formulation``); an entry point declaring it has the same name.
+    config : type
+        Its parameters, a frozen dataclass of :func:`codesign.params.param` fields.
+    description : str
+        One line (default: the build function's docstring).
+    provenance : str
+        Where it comes from (the paper's equations, a reading).
+    replace : bool
+        Allow replacing a formulation another module registered, a built-in included.
 
-    return deco
-
-
-def _load() -> None:
-    """Import the built-ins (``formulations/*``) and the entry points, once."""
-    global _loaded
-    if _loaded:
-        return
-    _loaded = True
-    import formulations as pkg
-
-    for info in pkgutil.iter_modules(pkg.__path__):
-        importlib.import_module(f"formulations.{info.name}")
-    for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
-        try:
-            obj = ep.load()
-        except Exception as exc:  # noqa: BLE001 - one broken plug-in must not hide the others
-            warnings.warn(
-                f"{ENTRY_POINT_GROUP}: entry point {ep.name!r} failed to load "
-                f"({type(exc).__name__}: {exc})",
-                stacklevel=2,
-            )
-            continue
-        if isinstance(obj, FormulationSpec):
-            FORMULATIONS.setdefault(obj.name, obj)
+    Returns
+    -------
+    callable
+        The decorator; it returns ``build`` unchanged.
+    """
+    return FORMULATIONS.register(
+        name,
+        lambda build: FormulationSpec(name, config, build, description or (build.__doc__ or "").strip(), provenance),
+        replace,
+    )
 
 
 def available_formulations() -> dict[str, FormulationSpec]:
-    _load()
-    return dict(FORMULATIONS)
+    """Every registered formulation by name.
+
+    Returns
+    -------
+    dict
+    """
+    return FORMULATIONS.available()
 
 
 def formulation_spec(
     name: str | FormulationSpec, field: str = "imsmc.formulation"
 ) -> FormulationSpec:
-    if isinstance(name, FormulationSpec):
-        return name
-    _load()
-    if name not in FORMULATIONS:
-        raise ConfigError(
-            field, f"unknown formulation {name!r} (known: {', '.join(sorted(FORMULATIONS))})"
-        )
-    return FORMULATIONS[name]
+    """The formulation registered under ``name`` (a spec is returned as it is).
+
+    Parameters
+    ----------
+    name : str or FormulationSpec
+        A registered name.
+    field : str
+        The study field named in the error for an unknown name.
+
+    Returns
+    -------
+    FormulationSpec
+    """
+    return name if isinstance(name, FormulationSpec) else FORMULATIONS.get(name, field)
 
 
 def parse_formulation_params(

@@ -128,9 +128,8 @@ def parse_override(text: str) -> tuple[list[str], Any]:
 def apply_overrides(data: Mapping[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
     """A copy of ``data`` with each ``KEY=VALUE`` applied; an unknown top-level key is an error
     (controller and table keys are checked when the study is built)."""
-    from codesign.controllers.base import CONTROLLERS, _load_builtin
+    from codesign.controllers.base import CONTROLLERS
 
-    _load_builtin()
     out = copy.deepcopy(dict(data))
     for text in overrides:
         path, value = parse_override(text)
@@ -163,9 +162,8 @@ def _int(data: Mapping[str, Any], key: str, default: int, minimum: int, maximum:
 
 def build_study(data: Mapping[str, Any], warn: bool = True) -> Study:
     """Validate a raw study table into a :class:`Study`; every error names its field."""
-    from codesign.controllers.base import CONTROLLERS, _load_builtin, controller_spec
+    from codesign.controllers.base import CONTROLLERS, controller_spec
 
-    _load_builtin()
     for key in data:
         if key not in TOP_LEVEL and key not in CONTROLLERS:
             raise ConfigError(key, "unknown study key")

@@ -3,6 +3,7 @@ entry points, the docs' worked example, the `certified` certificate and the warm
 
 from __future__ import annotations
 
+import importlib.metadata
 import math
 import re
 import sys
@@ -136,21 +137,13 @@ def test_entry_points_load_modules_and_skip_broken_ones(monkeypatch, tmp_path) -
     )
     monkeypatch.syspath_prepend(str(tmp_path))
 
-    class _EP:
-        def __init__(self, name, target):
-            self.name, self.target = name, target
-
-        def load(self):
-            import importlib
-
-            return importlib.import_module(self.target)
-
-    eps = [_EP("good", "ep_formulation_mod"), _EP("broken", "no_such_module_xyz")]
-    monkeypatch.setattr(fm, "_loaded", False)
-    monkeypatch.setattr(fm.metadata, "entry_points", lambda group: eps if group == fm.ENTRY_POINT_GROUP else [])
+    eps = [importlib.metadata.EntryPoint("test-ep-module", "ep_formulation_mod", fm.ENTRY_POINT_GROUP),
+           importlib.metadata.EntryPoint("broken", "no_such_module_xyz", fm.ENTRY_POINT_GROUP)]
+    monkeypatch.setattr(importlib.metadata, "entry_points", lambda group: eps if group == fm.ENTRY_POINT_GROUP else [])
     try:
-        with pytest.warns(UserWarning, match="entry point 'broken' failed to load"):
-            names = set(fm.available_formulations())
+        with pytest.warns(UserWarning, match="entry point 'broken' .* failed to load"):
+            FORMULATIONS.refresh()
+        names = set(fm.available_formulations())
         assert "test-ep-module" in names and "paper" in names
         assert fm.formulation_spec("test-ep-module").description == "from a third-party module"
     finally:

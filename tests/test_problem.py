@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.metadata
 from dataclasses import dataclass
 
 import casadi as ca
@@ -256,15 +257,16 @@ def test_entry_point_formulations_are_loaded(monkeypatch: pytest.MonkeyPatch) ->
 
     class _EP:
         name = "test-ep"
+        value = "test_problem:spec"
 
         def load(self):
             return spec
 
-    monkeypatch.setattr(fm, "_loaded", False)
     monkeypatch.setattr(
-        fm.metadata, "entry_points", lambda group: [_EP()] if group == fm.ENTRY_POINT_GROUP else []
+        importlib.metadata, "entry_points", lambda group: [_EP()] if group == fm.ENTRY_POINT_GROUP else []
     )
     try:
+        FORMULATIONS.refresh()
         assert fm.formulation_spec("test-ep") is spec
         assert {"paper", "paper-mu-bounds", "test-ep"} <= set(fm.available_formulations())
     finally:

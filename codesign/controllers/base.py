@@ -7,6 +7,10 @@ A controller is built from its validated parameters and the :class:`NominalModel
 
 ``extra`` is per-step telemetry (CSV columns after ``k, x…, u…, s…``); ``summary()`` gives
 run-level counters (fallbacks, failures) that go to metrics.json.
+
+The registry is a :class:`codesign.registry.Registry`: built-ins are the modules of this
+package; third-party packages declare theirs in the entry-point group
+``codesign.controllers``; a name clash with a built-in is refused unless ``replace=True``.
 """
 
 from __future__ import annotations
@@ -17,15 +21,16 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from codesign.errors import ConfigError
 from codesign.params import parse_params
 from codesign.plant import NominalModel
+from codesign.registry import Registry
 
 __all__ = [
     "StepOutput",
     "Controller",
     "ControllerSpec",
     "CONTROLLERS",
+    "controller_spec",
     "register_controller",
     "make_controller",
     "jsonable",
@@ -63,39 +68,54 @@ class ControllerSpec:
     provenance: str
 
 
-CONTROLLERS: dict[str, ControllerSpec] = {}
+CONTROLLERS: Registry[ControllerSpec] = Registry(
+    "controller", ControllerSpec, "codesign.controllers", builtin=("codesign.controllers",), field="controllers"
+)
 
 
 def register_controller(
-    name: str, config: type, description: str, provenance: str
+    name: str, config: type, description: str, provenance: str, replace: bool = False
 ) -> Callable[[Callable[..., Controller]], Callable[..., Controller]]:
     """Register ``factory(config, model, context)``; ``context`` carries study-level facts a
-    controller may use (``output`` matrix ``C``), never the true ``Δ`` or ``f``."""
+    controller may use (``output`` matrix ``C``), never the true ``Δ`` or ``f``.
 
-    def deco(factory: Callable[..., Controller]) -> Callable[..., Controller]:
-        CONTROLLERS[name] = ControllerSpec(name, config, factory, description, provenance)
-        return factory
+    Parameters
+    ----------
+    name : str
+        The name studies use (``controllers = [...]``, the ``[name]`` table, ``name.csv``); an
+        entry point declaring it has the same name.
+    config : type
+        Its parameters, a frozen dataclass of :func:`codesign.params.param` fields.
+    description : str
+        One line.
+    provenance : str
+        Where it comes from (the paper, a reconstruction, a reading).
+    replace : bool
+        Allow replacing a controller another module registered, a built-in included.
 
-    return deco
-
-
-def _load_builtin() -> None:
-    """Import every module of this package once: each registers its controller."""
-    import importlib
-    import pkgutil
-
-    import codesign.controllers as pkg
-
-    for info in pkgutil.iter_modules(pkg.__path__):
-        if info.name != "base":
-            importlib.import_module(f"codesign.controllers.{info.name}")
+    Returns
+    -------
+    callable
+        The decorator; it returns the factory unchanged.
+    """
+    return CONTROLLERS.register(
+        name, lambda factory: ControllerSpec(name, config, factory, description, provenance), replace
+    )
 
 
 def controller_spec(name: str) -> ControllerSpec:
-    _load_builtin()
-    if name not in CONTROLLERS:
-        raise ConfigError("controllers", f"unknown controller {name!r} (known: {', '.join(sorted(CONTROLLERS))})")
-    return CONTROLLERS[name]
+    """The controller registered under ``name``.
+
+    Parameters
+    ----------
+    name : str
+        A registered name.
+
+    Returns
+    -------
+    ControllerSpec
+    """
+    return CONTROLLERS.get(name)
 
 
 def make_controller(

@@ -4,7 +4,9 @@
     res = solver.solve(v0, p)       # SolveResult(v, f, iters, status, success, time_s, message)
 
 Each built-in is a module of this package that calls :func:`register_solver`; a test (or a
-plug-in) may register its own, e.g. one that injects faults. A plugin declares what it takes
+plug-in) may register its own, e.g. one that injects faults; third-party packages declare
+theirs in the entry-point group ``codesign.solvers`` (:class:`codesign.registry.Registry`: a
+name clash with a built-in is refused unless ``replace=True``). A plugin declares what it takes
 natively (:data:`CAPABILITIES`) and, for what it does not, a documented handling method
 (``bounds → projection``, ``constraints → quadratic-penalty``); anything else is refused
 before the run with a :class:`SolverError` naming the solver and the formulation.
@@ -16,9 +18,7 @@ before the run with a :class:`SolverError` naming the solver and the formulation
 
 from __future__ import annotations
 
-import importlib
 import math
-import pkgutil
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -28,6 +28,7 @@ import numpy as np
 
 from codesign.errors import SolverError
 from codesign.problem import SubProblem
+from codesign.registry import Registry
 
 __all__ = [
     "CAPABILITIES",
@@ -85,7 +86,10 @@ class SolverPlugin:
     passthrough: Callable[[str], bool] | None = None
 
 
-SOLVERS: dict[str, SolverPlugin] = {}
+SOLVERS: Registry[SolverPlugin] = Registry(
+    "solver", SolverPlugin, "codesign.solvers", builtin=("codesign.solvers",), field="imsmc.solver",
+    lookup_error=lambda field, expected: SolverError(f"{field}: {expected}"),
+)
 
 
 def register_solver(
@@ -95,42 +99,57 @@ def register_solver(
     description: str,
     fallbacks: Mapping[str, str] | None = None,
     passthrough: Callable[[str], bool] | None = None,
+    replace: bool = False,
 ) -> Callable[[Callable[..., Solver]], Callable[..., Solver]]:
-    """Register ``factory(subproblem, options, handling) -> Solver`` under ``name``."""
+    """Register ``factory(subproblem, options, handling) -> Solver`` under ``name``.
+
+    Parameters
+    ----------
+    name : str
+        The name studies use (``imsmc.solver``); an entry point declaring it has the same name.
+    capabilities : set of str
+        What it takes natively, among :data:`CAPABILITIES`.
+    defaults : mapping
+        Every option with its default; ``imsmc.solver_options`` may set only these.
+    description : str
+        One line.
+    fallbacks : mapping, optional
+        Need → documented handling method (``"bounds": "projection"``).
+    passthrough : callable, optional
+        Options passed through unchecked (``ipopt.*``).
+    replace : bool
+        Allow replacing a solver another module registered, a built-in included.
+
+    Returns
+    -------
+    callable
+        The decorator; it returns the factory unchanged.
+    """
     unknown = set(capabilities) - set(CAPABILITIES)
     if unknown:
         raise ValueError(f"register_solver({name!r}): unknown capabilities {sorted(unknown)}")
-
-    def deco(factory: Callable[..., Solver]) -> Callable[..., Solver]:
-        SOLVERS[name] = SolverPlugin(
-            name,
-            factory,
-            frozenset(capabilities),
-            dict(fallbacks or {}),
-            dict(defaults),
-            description,
-            passthrough,
-        )
-        return factory
-
-    return deco
-
-
-def _load_builtin() -> None:
-    import codesign.solvers as pkg
-
-    for info in pkgutil.iter_modules(pkg.__path__):
-        if info.name != "common":
-            importlib.import_module(f"codesign.solvers.{info.name}")
+    return SOLVERS.register(
+        name,
+        lambda factory: SolverPlugin(
+            name, factory, frozenset(capabilities), dict(fallbacks or {}), dict(defaults), description, passthrough
+        ),
+        replace,
+    )
 
 
 def solver_plugin(name: str) -> SolverPlugin:
-    _load_builtin()
-    if name not in SOLVERS:
-        raise SolverError(
-            f"imsmc.solver: unknown solver {name!r} (known: {', '.join(sorted(SOLVERS))})"
-        )
-    return SOLVERS[name]
+    """The solver registered under ``name``.
+
+    Parameters
+    ----------
+    name : str
+        A registered name.
+
+    Returns
+    -------
+    SolverPlugin
+    """
+    return SOLVERS.get(name)
 
 
 def merge_options(plugin: SolverPlugin, options: Mapping[str, Any] | None) -> dict[str, Any]:

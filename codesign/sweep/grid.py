@@ -238,9 +238,8 @@ def expand(spec: SweepSpec) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     order (controller, vary axes, Δ, x(0), disturbance scale). Each distinct controller ×
     ``--vary`` combination is validated with :func:`build_study` here, so a bad value fails
     before any run starts."""
-    from codesign.controllers.base import CONTROLLERS, _load_builtin, controller_spec
+    from codesign.controllers.base import CONTROLLERS, controller_spec
 
-    _load_builtin()
     resolved = resolved_table(spec)
     names = (
         list(spec.controllers)
