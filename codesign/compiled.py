@@ -603,8 +603,7 @@ def run_batch(base: dict[str, Any], configs: list[dict[str, Any]]) -> list[dict[
                 results[i] = _failed(exc)
             continue
         for (i, plant, _), run in zip(runs_in, runs, strict=True):
-            metrics = compute_metrics(run.x, run.u, run.s, plant.disturbance, study.metrics,
-                                      run.status, run.stop_step)
+            metrics = compute_metrics(run, study.metric_settings(plant))
             metrics.update(law.summary(run))
             results[i] = {"status": run.status, "metrics": metrics, "error": None,
                           "engine": "compiled"}

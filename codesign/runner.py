@@ -29,9 +29,7 @@ def run_controller(study: Study, name: str) -> ControllerRun:
     model = study.plant.nominal()
     controller = make_controller(name, study.controller_params.get(name), model, study.context())
     traj = simulate(study.plant, controller, study.x0, study.steps, divergence=study.divergence)
-    metrics = compute_metrics(
-        traj.x, traj.u, traj.s, study.plant.disturbance, study.metrics, traj.status, traj.stop_step
-    )
+    metrics = compute_metrics(traj, study.metric_settings())
     metrics.update(traj.summary)
     return ControllerRun(name=name, trajectory=traj, metrics=metrics)
 

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from codesign.errors import ConfigError
-from codesign.metrics import MetricsConfig
+from codesign.metrics import MetricsConfig, MetricSettings
 from codesign.params import parse_params
 from codesign.plant import Plant, as_matrix
 
@@ -72,6 +72,21 @@ class Study:
     def context(self) -> dict[str, Any]:
         """What a controller may know beyond the nominal model (never Δ or f)."""
         return {"output": self.output}
+
+    def metric_settings(self, plant: Plant | None = None) -> MetricSettings:
+        """The metrics' settings: the ``[metrics]`` table and the disturbance windows of
+        ``plant`` (default: the study's own; a sweep variant passes its plant).
+
+        Parameters
+        ----------
+        plant : Plant, optional
+            The plant the run used.
+
+        Returns
+        -------
+        MetricSettings
+        """
+        return MetricSettings.from_config(self.metrics, (plant or self.plant).disturbance)
 
 
 def builtin_studies() -> dict[str, Path]:

@@ -2,11 +2,26 @@
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
+
 import numpy as np
 import pytest
 
-from codesign.metrics import MetricsConfig, compute_metrics, settled_from
+from codesign.errors import ConfigError
+from codesign.metrics import MetricsConfig, MetricSettings, compute_metrics, settled_from
 from codesign.plant import DisturbanceWindow
+
+
+@dataclass
+class _Run:
+    """A hand-made run: what compute_metrics reads, nothing else."""
+
+    x: np.ndarray
+    u: np.ndarray
+    s: np.ndarray
+    status: str = "ok"
+    stop_step: int | None = None
 
 
 def test_settled_from() -> None:
@@ -21,7 +36,7 @@ def test_metrics_on_a_hand_made_trajectory() -> None:
     x = np.array([[3, 0], [0, 4], [0, 0], [0, 0], [1, 0], [0, 0], [0, 0]], dtype=float)
     u = np.array([[1], [-1], [0], [0], [2], [0]], dtype=float)
     s = np.array([[2], [0.5], [0.01], [0], [1], [0]], dtype=float)
-    m = compute_metrics(x, u, s, [DisturbanceWindow(4, 4, (1.0, 0.0))], MetricsConfig(tol=0.05, Omega=0.1))
+    m = compute_metrics(_Run(x, u, s), MetricSettings(tol=0.05, Omega=0.1, windows=(DisturbanceWindow(4, 4, (1.0, 0.0)),)))
     assert m["settling_step"] == 2
     assert m["iae"] == pytest.approx(8.0)
     assert m["ise"] == pytest.approx(9 + 16 + 1)
@@ -36,5 +51,37 @@ def test_metrics_on_a_hand_made_trajectory() -> None:
 
 def test_never_settling_gives_none() -> None:
     x = np.ones((5, 2))
-    m = compute_metrics(x, np.zeros((4, 1)), np.ones((4, 1)), [], MetricsConfig())
+    m = compute_metrics(_Run(x, np.zeros((4, 1)), np.ones((4, 1))), MetricSettings())
     assert m["settling_step"] is None and m["reaching_step"] is None
+
+
+def test_windows_in_any_order_and_status_passed_through() -> None:
+    # ‖x‖ = 0, 2, 0, 0, 3, 0, 0 ; windows [1, 1] and [4, 4] given in reverse order
+    x = np.zeros((7, 1))
+    x[1], x[4] = 2.0, 3.0
+    run = _Run(x, np.zeros((6, 1)), np.zeros((6, 1)), status="diverged", stop_step=6)
+    windows = (DisturbanceWindow(4, 4, (1.0,)), DisturbanceWindow(1, 1, (1.0,)))
+    m = compute_metrics(run, MetricSettings(windows=windows))
+    assert [w["start"] for w in m["disturbances"]] == [1, 4]
+    assert [w["peak"] for w in m["disturbances"]] == [2.0, 3.0]  # each up to the next window
+    assert [w["recovery_step"] for w in m["disturbances"]] == [2, 5]
+    assert m["settling_step"] == 0 and m["status"] == "diverged" and m["stop_step"] == 6
+
+
+@pytest.mark.parametrize("kwargs,field", [
+    ({"tol": 0.0}, "metrics.tol"), ({"tol": float("nan")}, "metrics.tol"), ({"tol": True}, "metrics.tol"),
+    ({"Omega": -1.0}, "metrics.Omega"), ({"windows": ((4, 4),)}, "disturbance"),
+])
+def test_metric_settings_are_validated(kwargs: dict, field: str) -> None:
+    with pytest.raises(ConfigError, match=f"^{field}: expected"):
+        MetricSettings(**kwargs)
+
+
+def test_metric_settings_from_a_study() -> None:
+    from codesign.study import load_study
+
+    study = load_study("example1-case1", ["metrics.tol=0.1"], warn=False)
+    settings = study.metric_settings()
+    assert settings == MetricSettings.from_config(MetricsConfig(tol=0.1), study.plant.disturbance)
+    assert settings.tol == 0.1 and settings.windows == tuple(study.plant.disturbance) != ()
+    assert study.metric_settings(dataclasses.replace(study.plant, disturbance=())).windows == ()
