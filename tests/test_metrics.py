@@ -36,7 +36,8 @@ def test_metrics_on_a_hand_made_trajectory() -> None:
     x = np.array([[3, 0], [0, 4], [0, 0], [0, 0], [1, 0], [0, 0], [0, 0]], dtype=float)
     u = np.array([[1], [-1], [0], [0], [2], [0]], dtype=float)
     s = np.array([[2], [0.5], [0.01], [0], [1], [0]], dtype=float)
-    m = compute_metrics(_Run(x, u, s), MetricSettings(tol=0.05, Omega=0.1, windows=(DisturbanceWindow(4, 4, (1.0, 0.0)),)))
+    settings = MetricSettings(tol=0.05, Omega=0.1, windows=(DisturbanceWindow(4, 4, (1.0, 0.0)),))
+    m = compute_metrics(_Run(x, u, s), settings)
     assert m["settling_step"] == 2
     assert m["iae"] == pytest.approx(8.0)
     assert m["ise"] == pytest.approx(9 + 16 + 1)
