@@ -41,7 +41,7 @@ from dataclasses import dataclass
 from importlib import metadata
 from typing import Any, Generic, TypeVar
 
-from codesign.errors import ConfigError
+from codesign.errors import CodesignError, ConfigError
 
 __all__ = ["Entry", "Registry", "RegistryError", "NAME_PATTERN"]
 
@@ -68,8 +68,10 @@ class Entry(Generic[T]):
 
 
 def _one_line(exc: BaseException) -> str:
+    """The first line of the message; the exception's type too unless it is one of ours."""
     lines = str(exc).strip().splitlines()
-    return f"{type(exc).__name__}: {lines[0] if lines else ''}"[:300]
+    first = lines[0] if lines else ""
+    return (first if isinstance(exc, CodesignError) else f"{type(exc).__name__}: {first}")[:300]
 
 
 def _caller_module(depth: int) -> str:
@@ -256,7 +258,7 @@ class Registry(Generic[T]):
         except Exception as exc:  # noqa: BLE001 - one broken plug-in must not hide the others
             self._entries = before  # nothing half-registered from a module that failed
             self._failed[ep.name] = _one_line(exc)
-            verb = "refused" if isinstance(exc, ConfigError) else "failed to load"
+            verb = "refused" if isinstance(exc, CodesignError) else "failed to load"
             warnings.warn(f"{where} {verb} ({self._failed[ep.name]})", stacklevel=2)
             return
         if ep.name not in names:

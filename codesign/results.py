@@ -204,7 +204,7 @@ def write_run(
         (out / f"{name}.csv").write_text(text, encoding="utf-8", newline="\n")
         if timing is not None:
             (out / f"{name}.timing.csv").write_text(timing, encoding="utf-8", newline="\n")
-        metrics[name] = {"params": run.params, "metrics": run.metrics}
+        metrics[name] = {"params": run.params, **run.modules, "metrics": run.metrics}
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
     (out / "study.toml").write_text(tomli_w.dumps(_tomlable(study_raw)), encoding="utf-8")
     (out / "provenance.json").write_text(

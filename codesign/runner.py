@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
-from codesign.controllers.base import make_controller
+from codesign.controllers.base import CONTROLLERS, make_controller
+from codesign.formulation import FORMULATIONS
 from codesign.metrics import compute_metrics
 from codesign.simulate import Trajectory, simulate
+from codesign.solvers import SOLVERS
 from codesign.study import Study
 
-__all__ = ["ControllerRun", "run_controller", "run_study"]
+__all__ = ["ControllerRun", "plugin_modules", "run_controller", "run_study"]
 
 
 @dataclass
@@ -19,6 +21,9 @@ class ControllerRun:
     name: str
     trajectory: Trajectory
     metrics: dict[str, Any]
+    #: which module provided each plug-in: ``controller_module`` (and ``formulation_module``,
+    #: ``solver_module`` when the parameters name a registered formulation or solver)
+    modules: dict[str, str] = field(default_factory=dict)
 
     @property
     def params(self) -> dict[str, Any]:
@@ -31,7 +36,30 @@ def run_controller(study: Study, name: str) -> ControllerRun:
     traj = simulate(study.plant, controller, study.x0, study.steps, divergence=study.divergence)
     metrics = compute_metrics(traj, study.metric_settings())
     metrics.update(traj.summary)
-    return ControllerRun(name=name, trajectory=traj, metrics=metrics)
+    return ControllerRun(name=name, trajectory=traj, metrics=metrics, modules=plugin_modules(name, traj.params))
+
+
+def plugin_modules(controller: str, params: Mapping[str, Any]) -> dict[str, str]:
+    """Which module provided a controller and the formulation and solver its parameters name.
+
+    Parameters
+    ----------
+    controller : str
+        A registered controller name.
+    params : mapping
+        Its parameters (``controller.params()``); ``formulation`` and ``solver`` keys that are
+        registered names are looked up too.
+
+    Returns
+    -------
+    dict
+        ``controller_module`` and, where they apply, ``formulation_module`` and ``solver_module``.
+    """
+    out = {"controller_module": CONTROLLERS.module_of(controller)}
+    for kind, registry in (("formulation", FORMULATIONS), ("solver", SOLVERS)):
+        name = params.get(kind)
+        out[f"{kind}_module"] = registry.module_of(name) if isinstance(name, str) else None
+    return {k: v for k, v in out.items() if v is not None}
 
 
 def run_study(
