@@ -269,3 +269,34 @@ def test_without_replace_the_builtin_is_used_and_metrics_json_says_so(
     m = json.loads((out / "metrics.json").read_text())["imsmc"]
     assert m["formulation_module"] == "formulations.paper"
     assert "fakeplug_paper" not in sys.modules  # refused, and not left half-imported
+
+
+def test_the_docs_plugin_examples_run(monkeypatch) -> None:
+    """docs/plugins.md's controller and solver examples, executed from the docs."""
+    import re
+    import types
+
+    import numpy as np
+
+    from codesign.controllers import make_controller
+    from codesign.problem import build_problem
+    from codesign.runner import run_controller
+    from codesign.solvers import make_solver
+    from codesign.study import load_study
+
+    docs = Path(__file__).resolve().parent.parent / "docs" / "plugins.md"
+    blocks = re.findall(r"```python\n(.*?)```", docs.read_text(encoding="utf-8"), re.S)
+    assert len(blocks) == 2
+    _isolate(CONTROLLERS, monkeypatch)
+    _isolate(SOLVERS, monkeypatch)
+    mod = types.ModuleType("docs_plugins")  # dataclasses look their module up
+    monkeypatch.setitem(sys.modules, mod.__name__, mod)
+    for code in blocks:
+        exec(compile(code, str(docs), "exec"), mod.__dict__)
+    study = load_study("example1-case1", ["steps=5", "controllers=['gain']", "gain.k=2.0"], warn=False)
+    ctrl = make_controller("gain", {"k": 2.0}, study.plant.nominal())
+    assert np.array_equal(ctrl.step(0, np.array([1.0, 2.0, 3.0])).u, [-2.0])
+    run = run_controller(study, "gain")
+    assert run.modules == {"controller_module": "docs_plugins"} and run.params == {"k": 2.0}
+    solver = make_solver("gn-strict", build_problem(study.plant.nominal(), 2).subproblems["full"])
+    assert solver.options["gtol"] == 1e-12 and SOLVERS.module_of("gn-strict") == "docs_plugins"

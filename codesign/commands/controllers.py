@@ -19,7 +19,7 @@ def main(args: argparse.Namespace) -> int:
     controller_spec("robust")  # loads the registry
     for name in args.names or sorted(CONTROLLERS):
         spec = controller_spec(name)
-        print(f"{name}: {spec.description}\n  provenance: {spec.provenance}")
+        print(f"{name}: {spec.description}\n  provenance: {spec.provenance}\n  module: {CONTROLLERS.module_of(name)}")
         for field, default, doc in params_doc(spec.config):
             print(f"  {name}.{field} = {default!r}  {doc}")
         print()

@@ -36,14 +36,14 @@ def solver_support(problem) -> dict[str, str]:  # noqa: ANN001 - a CoDesignProbl
 
 
 def main(args: argparse.Namespace) -> int:
-    from codesign.formulation import available_formulations
+    from codesign.formulation import FORMULATIONS, available_formulations
     from codesign.params import params_doc
     from codesign.problem import build_problem
     from codesign.study import load_study
 
     model = load_study(args.study, warn=False).plant.nominal()
     for name, spec in sorted(available_formulations().items()):
-        print(f"{name}: {spec.description}")
+        print(f"{name}: {spec.description}\n    module: {FORMULATIONS.module_of(name)}")
         for key, default, doc in params_doc(spec.config):
             print(f"    {key} = {default!r}  {doc}")
         with warnings.catch_warnings():
