@@ -252,9 +252,8 @@ class Registry(Generic[T]):
                 names = [n for n, e in self._entries.items()
                          if e.module == prefix or e.module.startswith(prefix + ".")]
             else:
-                raise RegistryError(
-                    where, f"expected a module or a {self.item_type.__name__}, got {type(obj).__name__}"
-                )
+                expected = f"expected a module or a {self.item_type.__name__}"
+                raise RegistryError(value, f"{expected}, got {type(obj).__name__}")
         except Exception as exc:  # noqa: BLE001 - one broken plug-in must not hide the others
             self._entries = before  # nothing half-registered from a module that failed
             self._failed[ep.name] = _one_line(exc)
