@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from codesign.errors import ConfigError
-from codesign.metrics import MetricsConfig
+from codesign.metrics import MetricsConfig, MetricSettings
 from codesign.params import parse_params
 from codesign.plant import Plant, as_matrix
 
@@ -72,6 +72,21 @@ class Study:
     def context(self) -> dict[str, Any]:
         """What a controller may know beyond the nominal model (never Δ or f)."""
         return {"output": self.output}
+
+    def metric_settings(self, plant: Plant | None = None) -> MetricSettings:
+        """The metrics' settings: the ``[metrics]`` table and the disturbance windows of
+        ``plant`` (default: the study's own; a sweep variant passes its plant).
+
+        Parameters
+        ----------
+        plant : Plant, optional
+            The plant the run used.
+
+        Returns
+        -------
+        MetricSettings
+        """
+        return MetricSettings.from_config(self.metrics, (plant or self.plant).disturbance)
 
 
 def builtin_studies() -> dict[str, Path]:
@@ -128,9 +143,8 @@ def parse_override(text: str) -> tuple[list[str], Any]:
 def apply_overrides(data: Mapping[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
     """A copy of ``data`` with each ``KEY=VALUE`` applied; an unknown top-level key is an error
     (controller and table keys are checked when the study is built)."""
-    from codesign.controllers.base import CONTROLLERS, _load_builtin
+    from codesign.controllers.base import CONTROLLERS
 
-    _load_builtin()
     out = copy.deepcopy(dict(data))
     for text in overrides:
         path, value = parse_override(text)
@@ -163,9 +177,8 @@ def _int(data: Mapping[str, Any], key: str, default: int, minimum: int, maximum:
 
 def build_study(data: Mapping[str, Any], warn: bool = True) -> Study:
     """Validate a raw study table into a :class:`Study`; every error names its field."""
-    from codesign.controllers.base import CONTROLLERS, _load_builtin, controller_spec
+    from codesign.controllers.base import CONTROLLERS, controller_spec
 
-    _load_builtin()
     for key in data:
         if key not in TOP_LEVEL and key not in CONTROLLERS:
             raise ConfigError(key, "unknown study key")
