@@ -28,6 +28,7 @@ import tomli_w
 
 from codesign.errors import CodesignError
 from codesign.runner import ControllerRun
+from codesign.tables import csv_cell
 
 __all__ = [
     "atomic_dir",
@@ -41,12 +42,6 @@ __all__ = [
 ]
 
 PACKAGES = ("codesign", "casadi", "numpy", "scipy", "cvxpy", "scs", "clarabel", "matplotlib")
-
-
-def _fmt(v: Any) -> str:
-    if isinstance(v, float | np.floating):
-        return repr(float(v))
-    return str(v)
 
 
 def trajectory_csv(run: ControllerRun, output: np.ndarray | None = None) -> tuple[str, str | None]:
@@ -68,21 +63,21 @@ def trajectory_csv(run: ControllerRun, output: np.ndarray | None = None) -> tupl
     buf = io.StringIO()
     buf.write(",".join(head) + "\n")
     for k in range(K + 1):
-        row = [str(k)] + [_fmt(v) for v in tr.x[k]]
+        row = [str(k)] + [csv_cell(v) for v in tr.x[k]]
         if k < K:
-            row += [_fmt(v) for v in tr.u[k]] + [_fmt(v) for v in tr.s[k]]
+            row += [csv_cell(v) for v in tr.u[k]] + [csv_cell(v) for v in tr.s[k]]
         else:
             row += [""] * (2 * nu)
         if y is not None:
-            row += [_fmt(v) for v in y[k]]
-        row += [_fmt(tr.extra[c][k]) if k < K else "" for c in extra]
+            row += [csv_cell(v) for v in y[k]]
+        row += [csv_cell(tr.extra[c][k]) if k < K else "" for c in extra]
         buf.write(",".join(row) + "\n")
     timing_text = None
     if timing:
         t = io.StringIO()
         t.write(",".join(["k", *timing]) + "\n")
         for k in range(K):
-            t.write(",".join([str(k)] + [_fmt(tr.extra[c][k]) for c in timing]) + "\n")
+            t.write(",".join([str(k)] + [csv_cell(tr.extra[c][k]) for c in timing]) + "\n")
         timing_text = t.getvalue()
     return buf.getvalue(), timing_text
 

@@ -22,8 +22,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from codesign.ablation import FULL_GRID, QUICK_GRID, ablation_md, run_ablation, write_ablation
     from codesign.errors import ConfigError
+    from codesign.paper.ablation import FULL_GRID, QUICK_GRID, ablation_md, run_ablation, write_ablation
 
     if args.jobs is not None and args.jobs < 1:
         raise ConfigError("--jobs", f"expected an integer >= 1, got {args.jobs}")

@@ -1,20 +1,10 @@
-"""``codesign mfac-phi0 [STUDY]``: sweep the data-driven SMC's initial PPD estimate ``φ̂(0)``.
-
-The paper (Example 2) states that with its parameters the output diverges "until" ``φ̂(0)``
-reaches 40. This command measures that claim for the reconstruction in
-:mod:`codesign.controllers.mfac`: one closed-loop run per ``φ̂(0)``, and a table
-(``phi0_sweep.csv``, ``phi0_sweep.md``) and figure (``phi0_sweep.png``) of the final and
-peak ``|y|``, whether the run diverged (the simulator's ``‖x‖`` threshold, a non-finite
-state, or a final ``|y|`` above ``GROWTH · max(|y(0)|, 1)``) and the settling step of ``|y|``.
-"""
+"""``codesign mfac-phi0 [STUDY]``: sweep the data-driven SMC's initial PPD estimate ``φ̂(0)``
+(the study lives in :mod:`codesign.paper.phi0`)."""
 
 from __future__ import annotations
 
 import argparse
-import io
-from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -22,22 +12,7 @@ from codesign.commands.common import add_study_arguments, progress
 from codesign.errors import ConfigError
 
 NAME = "mfac-phi0"
-HELP = (
-    "sweep φ̂(0) of the data-driven SMC (mfac) on Example 2: final |y|, divergence, table and figure"
-)
-
-GROWTH = 10.0
-
-COLUMNS = (
-    "phi0",
-    "status",
-    "diverged",
-    "final_abs_y",
-    "max_abs_y",
-    "settling_step",
-    "stop_step",
-    "phi_resets",
-)
+HELP = "sweep φ̂(0) of the data-driven SMC (mfac) on Example 2: final |y|, divergence, table and figure"
 
 
 def parse_range(text: str) -> list[float]:
@@ -51,138 +26,27 @@ def parse_range(text: str) -> list[float]:
             return [float(v) for v in np.linspace(float(start), float(stop), n)]
         return [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise ConfigError(
-            "--phi0", f"expected START:STOP:COUNT or a comma list of numbers, got {text!r}"
-        ) from None
+        raise ConfigError("--phi0", f"expected START:STOP:COUNT or a comma list of numbers, got {text!r}") from None
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_study_arguments(p, study_required=False)
     p.set_defaults(study="example2")
-    p.add_argument(
-        "--phi0",
-        default="1:60:60",
-        help="values of φ̂(0): START:STOP:COUNT or a list (default 1:60:60)",
-    )
+    p.add_argument("--phi0", default="1:60:60", help="values of φ̂(0): START:STOP:COUNT or a list (default 1:60:60)")
     p.add_argument("--out", type=Path, help="output folder (default: runs/<study>-phi0)")
-    p.add_argument(
-        "--force",
-        action="store_true",
-        help="replace an existing folder that is not a codesign output",
-    )
-
-
-def sweep(
-    study_spec: str, overrides: Sequence[str], values: Sequence[float]
-) -> list[dict[str, Any]]:
-    """One ``mfac`` run per ``φ̂(0)``; settling of ``|y|`` with the study's ``metrics.tol``."""
-    from codesign.metrics import settled_from
-    from codesign.runner import run_controller
-    from codesign.study import load_study
-
-    rows = []
-    for phi0 in values:
-        if phi0 == 0:
-            raise ConfigError("--phi0", "φ̂(0) = 0 is not allowed (the reset rule needs its sign)")
-        study = load_study(
-            study_spec, [*overrides, 'controllers=["mfac"]', f"mfac.phi0={phi0!r}"], warn=False
-        )
-        if study.output is None:
-            raise ConfigError(
-                "output", f"study {study.name!r} has no output matrix; mfac needs y = C x"
-            )
-        run = run_controller(study, "mfac")
-        y = np.abs(run.trajectory.x @ study.output.T)[:, 0]
-        starts = [w.start for w in study.plant.disturbance]
-        # the simulator's ‖x‖ threshold, or an output that ends ten times above where it began
-        diverged = run.trajectory.status == "diverged" or not y[-1] <= GROWTH * max(y[0], 1.0)
-        rows.append(
-            {
-                "phi0": float(phi0),
-                "status": run.trajectory.status,
-                "diverged": "yes" if diverged else "no",
-                "final_abs_y": float(y[-1]),
-                "max_abs_y": float(y.max()),
-                "settling_step": settled_from(y, 0, min(starts, default=len(y)), study.metrics.tol),
-                "stop_step": run.trajectory.stop_step,
-                "phi_resets": run.metrics.get("phi_resets"),
-            }
-        )
-    return rows
-
-
-def _cell(v: Any) -> str:
-    if v is None:
-        return ""
-    return repr(v) if isinstance(v, float) else str(v)
-
-
-def table_csv(rows: Sequence[dict[str, Any]]) -> str:
-    buf = io.StringIO()
-    buf.write(",".join(COLUMNS) + "\n")
-    for r in rows:
-        buf.write(",".join(_cell(r[c]) for c in COLUMNS) + "\n")
-    return buf.getvalue()
-
-
-def table_md(rows: Sequence[dict[str, Any]], title: str) -> str:
-    n_div = sum(r["diverged"] == "yes" for r in rows)
-    lines = [
-        f"# {title}",
-        "",
-        f"{len(rows)} runs, {n_div} diverged.",
-        "",
-        "| φ̂(0) | diverged | final abs y | max abs y | settling step | stop step | PPD resets |",
-        "| ---: | :---: | ---: | ---: | ---: | ---: | ---: |",
-    ]
-    for r in rows:
-        lines.append(
-            f"| {r['phi0']:g} | {r['diverged']} | {r['final_abs_y']:.4g} | {r['max_abs_y']:.4g} | "
-            f"{_cell(r['settling_step'])} | {_cell(r['stop_step'])} | {_cell(r['phi_resets'])} |"
-        )
-    return "\n".join(lines) + "\n"
-
-
-def plot_sweep(rows: Sequence[dict[str, Any]], path: Path, title: str) -> None:
-    from codesign.figures import plt
-
-    phi = np.array([r["phi0"] for r in rows])
-    fig, ax = plt.subplots(figsize=(6.4, 3.6))
-    ax.semilogy(phi, [r["final_abs_y"] for r in rows], "o-", ms=3, label="final |y|")
-    ax.semilogy(phi, [r["max_abs_y"] for r in rows], "s--", ms=3, label="max |y|")
-    div = [r["phi0"] for r in rows if r["diverged"] == "yes"]
-    for i, p in enumerate(div):
-        ax.axvline(p, color="C3", alpha=0.3, label="diverged" if i == 0 else None)
-    ax.axvline(40, color="0.5", ls=":", label="paper: φ̂(0) = 40")
-    ax.set_xlabel(r"$\hat\phi(0)$")
-    ax.set_ylabel("|y|")
-    ax.set_title(title, fontsize=10)
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=150, metadata={"Software": None})
-    plt.close(fig)
+    p.add_argument("--force", action="store_true", help="replace an existing folder that is not a codesign output")
 
 
 def main(args: argparse.Namespace) -> int:
-    from codesign.results import atomic_dir, check_out, provenance, write_json, write_text_atomic
+    from codesign.paper.phi0 import write_phi0
+    from codesign.results import check_out
 
     values = parse_range(args.phi0)
     if not values:
         raise ConfigError("--phi0", "expected at least one value")
     out = args.out or Path("runs") / f"{Path(str(args.study)).stem}-phi0"
     check_out(out, force=args.force)  # before the runs
-    progress(f"[{args.study}] mfac for {len(values)} values of φ̂(0) …")
-    rows = sweep(args.study, args.overrides, values)
-    title = f"{args.study}: data-driven SMC (mfac) against φ̂(0)"
-    with atomic_dir(out, force=args.force) as tmp:
-        write_text_atomic(tmp / "phi0_sweep.csv", table_csv(rows))
-        write_text_atomic(tmp / "phi0_sweep.md", table_md(rows, title))
-        plot_sweep(rows, tmp / "phi0_sweep.png", title)
-        write_json(
-            tmp / "provenance.json",
-            provenance(None, {"phi0": values, "overrides": list(args.overrides)}),
-        )
+    rows = write_phi0(args.study, args.overrides, values, out, force=args.force, progress=progress)
     n_div = sum(r["diverged"] == "yes" for r in rows)
     progress(f"  {n_div} of {len(rows)} runs diverged; wrote {out}")
     return 0

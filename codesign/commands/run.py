@@ -26,10 +26,11 @@ def main(args: argparse.Namespace) -> int:
     from codesign.runner import run_study
 
     raw = load_study_dict(args.study)
-    if "compare" in raw:  # a grid study (codesign.commands.compare), e.g. formulations-compare
-        from codesign.commands.compare import run_compare
+    if "compare" in raw:  # a grid study (codesign.paper.compare), e.g. formulations-compare
+        from codesign.paper.compare import run_compare
 
-        return run_compare(raw, args.overrides, args.out, args.force, args.no_plot)
+        run_compare(raw, args.overrides, args.out, args.force, args.no_plot, progress=progress)
+        return 0
     data = apply_overrides(raw, args.overrides)
     names = controller_list(args.controllers)
     if names is not None:

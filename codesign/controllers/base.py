@@ -12,7 +12,7 @@ run-level counters (fallbacks, failures) that go to metrics.json.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass, field, is_dataclass
+from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -20,6 +20,7 @@ import numpy as np
 from codesign.errors import ConfigError
 from codesign.params import parse_params
 from codesign.plant import NominalModel
+from codesign.tables import jsonable
 
 __all__ = [
     "StepOutput",
@@ -104,18 +105,3 @@ def make_controller(
     spec = controller_spec(name)
     config = parse_params(spec.config, params, prefix=name)
     return spec.factory(config, model, dict(context or {}))
-
-
-def jsonable(value: Any) -> Any:
-    """Parameters as JSON: arrays to nested lists, dataclasses to dicts."""
-    if is_dataclass(value) and not isinstance(value, type):
-        return {k: jsonable(v) for k, v in asdict(value).items()}
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, Mapping):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [jsonable(v) for v in value]
-    return value

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import importlib.util
 import io
-import math
 import multiprocessing
 import os
 import socket
@@ -35,6 +34,7 @@ import numpy as np
 
 from codesign.errors import CodesignError
 from codesign.sweep.store import utc_now
+from codesign.tables import jsonable
 
 __all__ = [
     "Item",
@@ -55,19 +55,6 @@ WORKER_DIED = (
     "WorkerDied: the worker process died while running this config "
     "(killed, out of memory or crashed)"
 )
-
-
-def _finite(value: Any) -> Any:
-    """Metrics as strict JSON: a non-finite float becomes ``None``."""
-    if isinstance(value, Mapping):
-        return {str(k): _finite(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_finite(v) for v in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def _error_line(exc: BaseException) -> str:
@@ -125,7 +112,7 @@ def run_one(base: Mapping[str, Any], item: Item, keep_trajectory: bool = False) 
             warnings.simplefilter("ignore")  # Δ beyond ΔᵀΔ ≤ I is the point of a sweep
             study = build_study(run_table(base, config), warn=False)
             run = run_controller(study, config["controller"])
-        out["metrics"] = _finite(run.metrics)
+        out["metrics"] = jsonable(run.metrics, finite=True)
         out["status"] = "diverged" if run.metrics["status"] == "diverged" else "ok"
         if keep_trajectory:
             out["trajectory"] = _trajectory_blob(run.trajectory)
@@ -188,7 +175,7 @@ def run_chunk(
                 "config_hash": item[0],
                 "config": item[1],
                 "status": status,
-                "metrics": None if o.get("metrics") is None else _finite(o["metrics"]),
+                "metrics": None if o.get("metrics") is None else jsonable(o["metrics"], finite=True),
                 "error": o.get("error"),
                 "wall_s": wall,
                 "started": started,

@@ -28,6 +28,7 @@ import numpy as np
 
 from codesign.results import write_text_atomic
 from codesign.sweep.store import open_readonly
+from codesign.tables import csv_text
 
 __all__ = ["Cell", "load_runs", "robustness_table", "write_report", "method_label", "CSV_COLUMNS"]
 
@@ -160,18 +161,8 @@ def robustness_table(
     return cells
 
 
-def _fmt(v: Any) -> str:
-    if v is None:
-        return ""
-    if isinstance(v, float):
-        return repr(v)
-    return str(v)
-
-
 def table_csv(cells: Sequence[Cell]) -> str:
-    lines = [",".join(CSV_COLUMNS)]
-    lines += [",".join(_fmt(v) for v in c.row()) for c in cells]
-    return "\n".join(lines) + "\n"
+    return csv_text((dict(zip(CSV_COLUMNS, c.row(), strict=True)) for c in cells), CSV_COLUMNS)
 
 
 def robust_interval(cells: Sequence[Cell], threshold: float = 0.95) -> tuple[float, float] | None:

@@ -8,8 +8,6 @@ studies with the methods each figure shows and writes, into one output folder:
 
 from __future__ import annotations
 
-import csv
-import io
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -20,10 +18,11 @@ from codesign.figures import plot_panels
 from codesign.results import atomic_dir, provenance, write_json, write_run
 from codesign.runner import ControllerRun, run_study
 from codesign.study import Study, load_study
+from codesign.tables import csv_text, md_cell
 
 __all__ = ["FigureSpec", "FIGURES", "DEFAULT_OUT", "run_figures", "summary_rows", "reproduce"]
 
-DEFAULT_OUT = Path(__file__).resolve().parent.parent / "paper_figures" / "output"
+DEFAULT_OUT = Path(__file__).resolve().parents[2] / "paper_figures" / "output"
 
 
 @dataclass(frozen=True)
@@ -64,28 +63,15 @@ def summary_rows(results: Mapping[str, Mapping[str, ControllerRun]]) -> list[dic
     return [_row(study, name, run) for study, runs in results.items() for name, run in runs.items()]
 
 
-def _fmt(v: Any) -> str:
-    if v is None:
-        return "—"
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    return str(v)
-
-
 def summary_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     head = ["study", "controller", *SUMMARY_FIELDS]
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    out += ["| " + " | ".join(_fmt(r.get(h)) for h in head) + " |" for r in rows]
+    out += ["| " + " | ".join(md_cell(r.get(h), "{:.4g}") for h in head) + " |" for r in rows]
     return "\n".join(out) + "\n"
 
 
 def summary_csv(rows: Sequence[Mapping[str, Any]]) -> str:
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=["study", "controller", *SUMMARY_FIELDS], lineterminator="\n")
-    w.writeheader()
-    for r in rows:
-        w.writerow({k: ("" if v is None else repr(v) if isinstance(v, float) else v) for k, v in r.items()})
-    return buf.getvalue()
+    return csv_text(rows, ["study", "controller", *SUMMARY_FIELDS])
 
 
 def run_figures(

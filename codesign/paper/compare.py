@@ -25,30 +25,31 @@ per-step solver time), ``compare.md`` (the table, timing included), ``compare-su
 from __future__ import annotations
 
 import copy
-import io
+import json
 import math
 import warnings
-from collections.abc import Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from codesign.commands.common import progress
 from codesign.errors import ConfigError, SolverError
 from codesign.study import parse_override
+from codesign.tables import csv_text, md_cell
 
-NAME = ""  # a helper of `codesign run`, not a subcommand
-
-__all__ = ["COLUMNS", "compare_rows", "markdown", "pivot_markdown", "run_compare"]
+__all__ = [
+    "COLUMNS", "grid_cells", "grid_rows", "run_cell", "compare_rows", "markdown", "pivot_markdown", "run_compare",
+]
 
 #: compare.csv columns (deterministic); ``median_solve_us`` goes to compare.timing.csv
 COLUMNS = (
     "case", "formulation", "solver", "init", "handling", "status", "settling_step", "iae",
     "chattering", "max_abs_u", "max_G_norm", "fallback_steps", "ill_posed_steps", "unattained_steps",
 )
+TIMING_COLUMNS = ("case", "formulation", "solver", "init", "median_solve_us")
 KEYS = {"studies", "formulations", "solvers", "inits", "workers", "formulation_params"}
+Progress = Callable[[str], None] | None
 
 
 def _axes(table: Mapping[str, Any]) -> dict[str, Any]:
@@ -83,33 +84,85 @@ def _axes(table: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _cell_overrides(formulation: str, solver: str, init: str, fparams: Mapping[str, Any]) -> list[str]:
-    import json
+def grid_cells(
+    cases: Sequence[str],
+    formulations: Sequence[str | None],
+    solvers: Sequence[str],
+    inits: Sequence[str],
+    case_overrides: Sequence[str] = (),
+    formulation_params: Mapping[str, Mapping[str, Any]] | None = None,
+    robust: bool = False,
+) -> list[dict[str, Any]]:
+    """The grid, in axis order: per case, the robust law first (if ``robust``), then ``imsmc``
+    for every formulation × solver × init (formulation ``None``: the study's own).
 
-    sets = [f'imsmc.formulation="{formulation}"', f'imsmc.solver="{solver}"', f'imsmc.init="{init}"']
-    sets += [f"imsmc.formulation_params.{k}={json.dumps(v)}" for k, v in fparams.items()]
-    return sets
+    Parameters
+    ----------
+    cases : sequence of str
+        Built-in studies or TOML paths.
+    formulations, solvers, inits : sequences of str
+        The ``imsmc`` axes.
+    case_overrides : sequence of str
+        ``--set`` strings applied to every cell.
+    formulation_params : mapping, optional
+        Per-formulation ``imsmc.formulation_params``.
+    robust : bool
+        Add one robust-law cell per case.
+
+    Returns
+    -------
+    list of dict
+        One JSON-like cell per run (``case, controller, formulation, solver, init, sets``).
+    """
+    fparams = formulation_params or {}
+    cells = []
+    for case in cases:
+        base = {"case": case, "case_sets": list(case_overrides)}
+        if robust:
+            cells.append({**base, "controller": "robust", "formulation": None, "solver": None, "init": None,
+                          "sets": []})
+        for f in formulations:
+            for s in solvers:
+                for i in inits:
+                    sets = [] if f is None else [f'imsmc.formulation="{f}"']
+                    sets += [f'imsmc.solver="{s}"', f'imsmc.init="{i}"']
+                    sets += [f"imsmc.formulation_params.{k}={json.dumps(v)}" for k, v in fparams.get(f, {}).items()]
+                    cells.append({**base, "controller": "imsmc", "formulation": f, "solver": s, "init": i,
+                                  "sets": sets})
+    return cells
 
 
-def _run_cell(cell: tuple[str, str, str, str, list[str]]) -> dict[str, Any]:
-    """One imsmc run; never raises (a crash is a row with status ``failed: …``)."""
+def run_cell(cell: Mapping[str, Any]) -> dict[str, Any]:
+    """One run of a grid cell; never raises (a crash is a row with status ``failed: …``, a
+    solver's refusal a row with ``refused``).
+
+    Parameters
+    ----------
+    cell : mapping
+        One item of :func:`grid_cells`.
+
+    Returns
+    -------
+    dict
+        The row: the cell's axes and the run's numbers.
+    """
+    from codesign.paper.ablation import law_extent
     from codesign.runner import run_controller
     from codesign.study import load_study
 
-    case, formulation, solver, init, sets = cell
-    row: dict[str, Any] = {"case": case, "formulation": formulation, "solver": solver, "init": init}
+    row: dict[str, Any] = {k: cell[k] for k in ("case", "controller", "formulation", "solver", "init")}
     try:
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore")  # case 2's Δ = 2 lies outside ΔᵀΔ ≤ I on purpose
-            study = load_study(case, sets, warn=False)
-            run = run_controller(study, "imsmc")
+            study = load_study(cell["case"], [*cell["case_sets"], *cell["sets"]], warn=False)
+            run = run_controller(study, cell["controller"])
     except SolverError as exc:
         return {**row, "refused": str(exc)}
     except Exception as exc:  # noqa: BLE001 - one failing cell is a row, not a lost study
-        return {**row, "status": f"failed: {type(exc).__name__}: {str(exc).splitlines()[0][:120]}"}
+        return _failed(row, f"{type(exc).__name__}: {str(exc).splitlines()[0][:120]}")
     m, tr = run.metrics, run.trajectory
     handling = sorted(
-        {f"{need}:{how}" for h in run.params["solver_handling"].values() for need, how in h.items()
+        {f"{need}:{how}" for h in run.params.get("solver_handling", {}).values() for need, how in h.items()
          if how != "native"}
     )
     solve_us = np.asarray(tr.extra.get("solve_us", []), dtype=float)
@@ -117,54 +170,98 @@ def _run_cell(cell: tuple[str, str, str, str, list[str]]) -> dict[str, Any]:
         **row,
         "handling": ";".join(handling) or "native",
         "status": "ok" if m["status"] == "ok" else f"diverged at k={m['stop_step']}",
+        "run_status": m["status"],
+        "stop_step": m["stop_step"],
         "settling_step": m["settling_step"],
         "iae": m["iae"],
         "chattering": m["chattering"],
         "max_abs_u": m["max_abs_u"],
-        "max_G_norm": m["max_G_norm"],
-        "fallback_steps": m["fallback_steps"],
+        "max_G_norm": m.get("max_G_norm"),
+        "max_abs_G": m["max_abs_G"] if "max_abs_G" in m else law_extent(run)[0],
+        "max_abs_G_tried": m.get("max_abs_G_tried"),
+        "fallback_steps": m.get("fallback_steps"),
         "ill_posed_steps": m.get("ill_posed_steps"),
         "unattained_steps": m.get("unattained_steps"),
         "median_solve_us": float(np.median(solve_us)) if solve_us.size else math.nan,
     }
 
 
-def compare_rows(table: Mapping[str, Any], case_overrides: Sequence[str] = ()) -> tuple[list[dict], list[dict]]:
+def _failed(row: Mapping[str, Any], error: str) -> dict[str, Any]:
+    return {**row, "status": f"failed: {error}", "run_status": "failed"}
+
+
+def run_cells_chunk(
+    base: Mapping[str, Any], items: Sequence[tuple[str, dict[str, Any]]], engine: str, keep_trajectory: bool
+) -> list[dict[str, Any]]:
+    """The worker task (:class:`codesign.sweep.executors.ProcessExecutor`'s ``task``)."""
+    return [{"config_hash": h, "row": run_cell(cell)} for h, cell in items]
+
+
+def grid_rows(
+    cells: Sequence[Mapping[str, Any]], workers: int = 1, progress: Progress = None
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """``(rows, refused)`` of the cells, in cell order.
+
+    Each case's study is loaded once first (a bad name or override fails before any run);
+    ``workers > 1`` runs through :class:`codesign.sweep.executors.ProcessExecutor`
+    (forkserver workers; a run whose worker dies is a ``failed`` row).
+
+    Parameters
+    ----------
+    cells : sequence of mappings
+        From :func:`grid_cells`.
+    workers : int
+        Local worker processes (1: in this process).
+    progress : callable, optional
+        Receives one line per run (in this process) or per grid.
+
+    Returns
+    -------
+    (list of dict, list of dict)
+        The rows and the refused cells.
+    """
+    from codesign.study import load_study
+    from codesign.sweep import auto_chunk_size, chunked
+    from codesign.sweep.executors import ProcessExecutor
+
+    for case, sets in dict.fromkeys((c["case"], tuple(c["case_sets"])) for c in cells):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            load_study(case, list(sets), warn=False)
+    items = [(str(i), dict(c)) for i, c in enumerate(cells)]
+    results: list[dict[str, Any]] = []
+    if progress:
+        progress(f"[grid] {len(cells)} runs on {workers} worker(s) …")
+    if workers == 1:
+        for h, cell in items:
+            if progress:
+                progress(f"[{cell['case']}] {cell['controller']} " + " ".join(
+                    f"{k}={cell[k]}" for k in ("formulation", "solver", "init") if cell[k] is not None) + " …")
+            results.extend(run_cells_chunk({}, [(h, cell)], "python", False))
+    else:
+        executor = ProcessExecutor(workers, task=run_cells_chunk)
+        for chunk in executor.run({}, chunked(items, auto_chunk_size(len(items), workers)), "python", False):
+            results.extend(chunk)
+    results.sort(key=lambda r: int(r["config_hash"]))
+    rows = []
+    for r in results:
+        rows.append(r.get("row") or _failed({k: r["config"][k] for k in ("case", "controller", "formulation",
+                                                                            "solver", "init")}, r["error"]))
+    return [r for r in rows if "refused" not in r], [r for r in rows if "refused" in r]
+
+
+def compare_rows(
+    table: Mapping[str, Any], case_overrides: Sequence[str] = (), progress: Progress = None
+) -> tuple[list[dict], list[dict]]:
     """``(rows, refused)`` for the grid of a ``[compare]`` table, in axis order."""
     ax = _axes(table)
-    cells = [
-        (case, f, s, i, [*case_overrides, *_cell_overrides(f, s, i, ax["formulation_params"].get(f, {}))])
-        for case in ax["studies"] for f in ax["formulations"] for s in ax["solvers"] for i in ax["inits"]
-    ]
-    progress(f"[compare] {len(cells)} runs on {ax['workers']} worker(s) …")
-    if ax["workers"] == 1:
-        results = [_run_cell(c) for c in cells]
-    else:
-        with ProcessPoolExecutor(max_workers=ax["workers"]) as pool:
-            results = list(pool.map(_run_cell, cells, chunksize=2))
-    rows = [r for r in results if "refused" not in r]
-    refused = [r for r in results if "refused" in r]
-    return rows, refused
+    cells = grid_cells(ax["studies"], ax["formulations"], ax["solvers"], ax["inits"], case_overrides,
+                       ax["formulation_params"])
+    return grid_rows(cells, ax["workers"], progress)
 
 
 def _fmt(v: Any, digits: int = 3) -> str:
-    if v is None:
-        return "never"
-    if isinstance(v, float):
-        return "nan" if math.isnan(v) else f"{v:.{digits}g}"
-    return str(v)
-
-
-def csv_text(rows: Sequence[Mapping[str, Any]], columns: Sequence[str]) -> str:
-    buf = io.StringIO()
-    buf.write(",".join(columns) + "\n")
-    for r in rows:
-        vals = []
-        for c in columns:
-            v = r.get(c, "")
-            vals.append(repr(float(v)) if isinstance(v, float) else ("" if v is None else str(v)))
-        buf.write(",".join(vals) + "\n")
-    return buf.getvalue()
+    return md_cell(v, f"{{:.{digits}g}}", "never")
 
 
 def markdown(rows: Sequence[Mapping[str, Any]], refused: Sequence[Mapping[str, Any]] = ()) -> str:
@@ -238,8 +335,29 @@ def figure(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
 
 
 def run_compare(data: Mapping[str, Any], overrides: Sequence[str], out: Path | None, force: bool,
-                no_plot: bool) -> int:
-    """``codesign run`` for a study with a ``[compare]`` table."""
+                no_plot: bool, progress: Progress = None) -> Path:
+    """``codesign run`` for a study with a ``[compare]`` table: run the grid, write the folder.
+
+    Parameters
+    ----------
+    data : mapping
+        The study table (with ``[compare]``).
+    overrides : sequence of str
+        ``--set`` strings: ``compare.KEY=V`` changes an axis, any other applies to every case.
+    out : Path or None
+        Output folder (default ``runs/<name>``).
+    force : bool
+        Replace an existing folder that is not a codesign output.
+    no_plot : bool
+        Skip ``compare.png``.
+    progress : callable, optional
+        Receives progress lines.
+
+    Returns
+    -------
+    Path
+        The folder written.
+    """
     import tomli_w
 
     from codesign.results import atomic_dir, provenance, write_json, write_text_atomic
@@ -255,19 +373,18 @@ def run_compare(data: Mapping[str, Any], overrides: Sequence[str], out: Path | N
             node[path[-1]] = value
         else:
             case_sets.append(text)
-    rows, refused = compare_rows(data["compare"], case_sets)
+    rows, refused = compare_rows(data["compare"], case_sets, progress)
     name = str(data.get("name", "compare"))
     target = out or Path("runs") / name
-    timing_rows = [{k: r.get(k) for k in ("case", "formulation", "solver", "init", "median_solve_us")} for r in rows]
     with atomic_dir(target, force=force) as tmp:
         write_text_atomic(tmp / "compare.csv", csv_text(rows, COLUMNS))
-        write_text_atomic(tmp / "compare.timing.csv",
-                          csv_text(timing_rows, ("case", "formulation", "solver", "init", "median_solve_us")))
+        write_text_atomic(tmp / "compare.timing.csv", csv_text(rows, TIMING_COLUMNS))
         write_text_atomic(tmp / "compare.md", markdown(rows, refused))
         write_text_atomic(tmp / "compare-summary.md", pivot_markdown(rows))
         write_text_atomic(tmp / "study.toml", tomli_w.dumps({**data, "case_overrides": case_sets}))
         write_json(tmp / "provenance.json", provenance(extra={"runs": len(rows), "refused": len(refused)}))
         if not no_plot:
             figure(rows, tmp / "compare.png")
-    progress(f"wrote {target} ({len(rows)} runs, {len(refused)} refused)")
-    return 0
+    if progress:
+        progress(f"wrote {target} ({len(rows)} runs, {len(refused)} refused)")
+    return target

@@ -18,8 +18,6 @@ executors) and returns the rows of the table; :func:`write_ablation` writes ``ab
 
 from __future__ import annotations
 
-import csv
-import io
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -30,6 +28,7 @@ import numpy as np
 
 from codesign.runner import ControllerRun, run_controller
 from codesign.study import Study, load_study
+from codesign.tables import csv_text, md_cell
 
 __all__ = [
     "Variant",
@@ -324,20 +323,9 @@ def run_ablation(
     return rows, runs, sweep
 
 
-def _cell(v: Any) -> str:
-    if v is None:
-        return ""
-    return repr(float(v)) if isinstance(v, float | np.floating) else str(v)
-
-
 def ablation_csv(rows: Sequence[Mapping[str, Any]]) -> str:
     """Deterministic CSV: floats by ``repr``, empty for none."""
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(ROW_FIELDS)
-    for r in rows:
-        w.writerow([_cell(r.get(f)) for f in ROW_FIELDS])
-    return buf.getvalue()
+    return csv_text(rows, ROW_FIELDS)
 
 
 def sweep_csv(sweep: Sequence[Mapping[str, Any]]) -> str:
@@ -346,14 +334,6 @@ def sweep_csv(sweep: Sequence[Mapping[str, Any]]) -> str:
 
     runs = [{"controller": r["variant"], "set": {}, "disturbance_scale": 1.0, **r} for r in sweep]
     return table_csv(robustness_table(runs))
-
-
-def _md(v: Any, fmt: str = "{:.4g}") -> str:
-    if v is None:
-        return "—"
-    if isinstance(v, float):
-        return fmt.format(v)
-    return str(v)
 
 
 def ablation_md(rows: Sequence[Mapping[str, Any]], grid: SweepGrid | None) -> str:
@@ -376,15 +356,16 @@ def ablation_md(rows: Sequence[Mapping[str, Any]], grid: SweepGrid | None) -> st
             s = r[f"case{i}_settling_step"]
             return ("never" if s is None else str(s)) + ("" if r[f"case{i}_status"] == "ok" else " (diverged)")
 
-        rec = [_md(r[f"case{i}_recovery_steps"]) for i in (1, 2)]
+        rec = [md_cell(r[f"case{i}_recovery_steps"]) for i in (1, 2)]
         gmax = max(r["case1_max_abs_G"], r["case2_max_abs_G"])
         lmax = max(r["case1_max_abs_L"], r["case2_max_abs_L"])
         out.append(
             f"| {r['variant']} | {r['mu0']} | {r['surface']} | {r['mapping']} | {st(1)} "
-            f"| {_md(r['case1_iae'], '{:.1f}')} "
-            f"| {_md(r['case1_steady_chattering'], '{:.3g}')} | {rec[0]} | {st(2)} | {_md(r['case2_iae'], '{:.1f}')} "
-            f"| {rec[1]} | {gmax:.3g} | {lmax:.3g} | {_md(r['sweep_success'], '{:.0%}')} "
-            f"| {_md(r['sweep_success_unit'], '{:.0%}')} | {_md(r['sweep_settling_median'], '{:g}')} |"
+            f"| {md_cell(r['case1_iae'], '{:.1f}')} "
+            f"| {md_cell(r['case1_steady_chattering'], '{:.3g}')} | {rec[0]} | {st(2)} "
+            f"| {md_cell(r['case2_iae'], '{:.1f}')} "
+            f"| {rec[1]} | {gmax:.3g} | {lmax:.3g} | {md_cell(r['sweep_success'], '{:.0%}')} "
+            f"| {md_cell(r['sweep_success_unit'], '{:.0%}')} | {md_cell(r['sweep_settling_median'], '{:g}')} |"
         )
     notes = [
         "",

@@ -1,0 +1,141 @@
+"""The φ̂(0) sweep: the data-driven SMC's initial PPD estimate against divergence (``codesign mfac-phi0``).
+
+The paper (Example 2) states that with its parameters the output diverges "until" ``φ̂(0)``
+reaches 40. This study measures that claim for the reconstruction in
+:mod:`codesign.controllers.mfac`: one closed-loop run per ``φ̂(0)``, and a table
+(``phi0_sweep.csv``, ``phi0_sweep.md``) and figure (``phi0_sweep.png``) of the final and
+peak ``|y|``, whether the run diverged (the simulator's ``‖x‖`` threshold, a non-finite
+state, or a final ``|y|`` above ``GROWTH · max(|y(0)|, 1)``) and the settling step of ``|y|``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from codesign.errors import ConfigError
+from codesign.tables import csv_cell, csv_text
+
+__all__ = ["GROWTH", "COLUMNS", "sweep", "table_csv", "table_md", "plot_sweep", "write_phi0"]
+
+GROWTH = 10.0
+
+COLUMNS = (
+    "phi0",
+    "status",
+    "diverged",
+    "final_abs_y",
+    "max_abs_y",
+    "settling_step",
+    "stop_step",
+    "phi_resets",
+)
+
+
+def sweep(
+    study_spec: str, overrides: Sequence[str], values: Sequence[float]
+) -> list[dict[str, Any]]:
+    """One ``mfac`` run per ``φ̂(0)``; settling of ``|y|`` with the study's ``metrics.tol``."""
+    from codesign.metrics import settled_from
+    from codesign.runner import run_controller
+    from codesign.study import load_study
+
+    rows = []
+    for phi0 in values:
+        if phi0 == 0:
+            raise ConfigError("--phi0", "φ̂(0) = 0 is not allowed (the reset rule needs its sign)")
+        study = load_study(
+            study_spec, [*overrides, 'controllers=["mfac"]', f"mfac.phi0={phi0!r}"], warn=False
+        )
+        if study.output is None:
+            raise ConfigError(
+                "output", f"study {study.name!r} has no output matrix; mfac needs y = C x"
+            )
+        run = run_controller(study, "mfac")
+        y = np.abs(run.trajectory.x @ study.output.T)[:, 0]
+        starts = [w.start for w in study.plant.disturbance]
+        # the simulator's ‖x‖ threshold, or an output that ends ten times above where it began
+        diverged = run.trajectory.status == "diverged" or not y[-1] <= GROWTH * max(y[0], 1.0)
+        rows.append(
+            {
+                "phi0": float(phi0),
+                "status": run.trajectory.status,
+                "diverged": "yes" if diverged else "no",
+                "final_abs_y": float(y[-1]),
+                "max_abs_y": float(y.max()),
+                "settling_step": settled_from(y, 0, min(starts, default=len(y)), study.metrics.tol),
+                "stop_step": run.trajectory.stop_step,
+                "phi_resets": run.metrics.get("phi_resets"),
+            }
+        )
+    return rows
+
+
+def table_csv(rows: Sequence[dict[str, Any]]) -> str:
+    return csv_text(rows, COLUMNS)
+
+
+def table_md(rows: Sequence[dict[str, Any]], title: str) -> str:
+    n_div = sum(r["diverged"] == "yes" for r in rows)
+    lines = [
+        f"# {title}",
+        "",
+        f"{len(rows)} runs, {n_div} diverged.",
+        "",
+        "| φ̂(0) | diverged | final abs y | max abs y | settling step | stop step | PPD resets |",
+        "| ---: | :---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['phi0']:g} | {r['diverged']} | {r['final_abs_y']:.4g} | {r['max_abs_y']:.4g} | "
+            f"{csv_cell(r['settling_step'])} | {csv_cell(r['stop_step'])} | {csv_cell(r['phi_resets'])} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def plot_sweep(rows: Sequence[dict[str, Any]], path: Path, title: str) -> None:
+    from codesign.figures import plt
+
+    phi = np.array([r["phi0"] for r in rows])
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    ax.semilogy(phi, [r["final_abs_y"] for r in rows], "o-", ms=3, label="final |y|")
+    ax.semilogy(phi, [r["max_abs_y"] for r in rows], "s--", ms=3, label="max |y|")
+    div = [r["phi0"] for r in rows if r["diverged"] == "yes"]
+    for i, p in enumerate(div):
+        ax.axvline(p, color="C3", alpha=0.3, label="diverged" if i == 0 else None)
+    ax.axvline(40, color="0.5", ls=":", label="paper: φ̂(0) = 40")
+    ax.set_xlabel(r"$\hat\phi(0)$")
+    ax.set_ylabel("|y|")
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=150, metadata={"Software": None})
+    plt.close(fig)
+
+
+def write_phi0(
+    study_spec: str,
+    overrides: Sequence[str],
+    values: Sequence[float],
+    out: Path,
+    force: bool = False,
+    progress: Callable[[str], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Run the sweep and write ``phi0_sweep.csv``/``.md``/``.png`` and ``provenance.json``
+    into ``out`` (atomically); returns the rows."""
+    from codesign.results import atomic_dir, provenance, write_json, write_text_atomic
+
+    if progress:
+        progress(f"[{study_spec}] mfac for {len(values)} values of φ̂(0) …")
+    rows = sweep(study_spec, overrides, values)
+    title = f"{study_spec}: data-driven SMC (mfac) against φ̂(0)"
+    with atomic_dir(out, force=force) as tmp:
+        write_text_atomic(tmp / "phi0_sweep.csv", table_csv(rows))
+        write_text_atomic(tmp / "phi0_sweep.md", table_md(rows, title))
+        plot_sweep(rows, tmp / "phi0_sweep.png", title)
+        write_json(tmp / "provenance.json", provenance(None, {"phi0": list(values), "overrides": list(overrides)}))
+    return rows

@@ -1,0 +1,91 @@
+"""Steps to settle: IMSMC (each solver × init policy) beside the robust law (``codesign settling``).
+
+The compare grid (:mod:`codesign.paper.compare`) restricted to one formulation (the study's
+own, or ``imsmc.formulation`` set by an override) plus one robust-law run per study. The
+table shows the settling step (``metrics.settling_step``: first k after which ‖x‖ ≤ tol until
+the disturbance starts), the run status, the number of fallback steps, the largest |G| the
+law used and the largest |G| a solver proposed (accepted or not). No timings: the table is
+deterministic and can be committed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+from codesign.errors import SolverError
+from codesign.paper.compare import grid_cells, grid_rows
+from codesign.tables import md_cell
+
+__all__ = ["DEFAULT_STUDIES", "DEFAULT_SOLVERS", "DEFAULT_INITS", "settling_rows", "markdown_table"]
+
+DEFAULT_STUDIES = ("example1-case1", "example1-case2")
+DEFAULT_SOLVERS = ("gauss-newton", "lm", "ipopt", "sqpmethod")
+DEFAULT_INITS = ("zero", "warm")
+
+HEAD = ("study", "law", "solver", "init", "settling step", "status", "fallback steps", "max abs G used",
+        "max abs G proposed")
+KEYS = ("study", "law", "solver", "init", "settling", "status", "fallback", "max_G", "max_G_tried")
+
+
+def _row(r: Mapping[str, Any]) -> dict[str, Any]:
+    robust = r["controller"] == "robust"
+    status = "ok" if r["run_status"] == "ok" else f"{r['run_status']} at k={r.get('stop_step')}"
+    return {
+        "study": r["case"],
+        "law": r["controller"],
+        "solver": "-" if robust else r["solver"],
+        "init": "-" if robust else r["init"],
+        "settling": r.get("settling_step"),
+        "status": r["status"] if r["run_status"] == "failed" else status,
+        "fallback": "-" if robust else r.get("fallback_steps"),
+        "max_G": r.get("max_abs_G"),
+        "max_G_tried": "-" if robust else r.get("max_abs_G_tried"),
+    }
+
+
+def settling_rows(
+    studies: Sequence[str],
+    solvers: Sequence[str],
+    inits: Sequence[str],
+    overrides: Sequence[str],
+    progress: Callable[[str], None] | None = None,
+) -> list[dict[str, Any]]:
+    """One row per (study, law): the numbers the table shows.
+
+    Parameters
+    ----------
+    studies, solvers, inits : sequences of str
+        The grid's axes.
+    overrides : sequence of str
+        ``--set`` strings applied to every run.
+    progress : callable, optional
+        Receives one line per run.
+
+    Returns
+    -------
+    list of dict
+        Per study: the robust law's row, then one per solver × init.
+    """
+    rows, refused = grid_rows(grid_cells(studies, [None], solvers, inits, overrides, robust=True), 1, progress)
+    if refused:
+        raise SolverError(refused[0]["refused"])
+    return [_row(r) for r in rows]
+
+
+def markdown_table(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The rows as one Markdown table.
+
+    Parameters
+    ----------
+    rows : sequence of mappings
+        From :func:`settling_rows`.
+
+    Returns
+    -------
+    str
+        The table.
+    """
+    lines = ["| " + " | ".join(HEAD) + " |", "|" + "|".join("---" for _ in HEAD) + "|"]
+    lines += ["| " + " | ".join(md_cell(r[k], "{:.3g}", "never") for k in KEYS) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
