@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from conftest import PAPER_X0, paper_plant, random_plant
 
-from codesign.ablation import (
+from codesign.paper.ablation import (
     VARIANTS,
     SweepGrid,
     ablation_csv,

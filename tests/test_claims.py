@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from codesign import claims as C
+from codesign.paper import claims as C
 from codesign.cli import main as cli_main
 from codesign.runner import run_controller
 from codesign.study import load_study

@@ -28,7 +28,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from codesign.claims import evaluate, ledger_json, ledger_markdown, write_ledger
+    from codesign.paper.claims import evaluate, ledger_json, ledger_markdown, write_ledger
     from codesign.results import atomic_dir, provenance, write_json, write_text_atomic
 
     only = [c.strip() for c in args.only.split(",") if c.strip()] if args.only else None

@@ -12,7 +12,7 @@ HELP = "regenerate the paper's Figures 1-3, summary.md/csv and the claims ledger
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from codesign.reproduce import DEFAULT_OUT, FIGURES
+    from codesign.paper.reproduce import DEFAULT_OUT, FIGURES
 
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"output folder (default: {DEFAULT_OUT})")
     p.add_argument("--figures", default=",".join(FIGURES), help="comma-separated subset of fig1,fig2,fig3")
@@ -20,9 +20,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from codesign.claims import reproduce_extra
     from codesign.errors import ConfigError
-    from codesign.reproduce import FIGURES, reproduce, summary_markdown
+    from codesign.paper.claims import reproduce_extra
+    from codesign.paper.reproduce import FIGURES, reproduce, summary_markdown
 
     names = [n.strip() for n in args.figures.split(",") if n.strip()]
     for n in names:
