@@ -7,6 +7,9 @@ import numpy as np
 import pytest
 from conftest import PAPER_X0, paper_plant, random_plant
 
+from codesign.cli import main as cli_main
+from codesign.controllers import make_controller
+from codesign.controllers.robust import deadbeat_mu0
 from codesign.paper.ablation import (
     VARIANTS,
     SweepGrid,
@@ -16,9 +19,6 @@ from codesign.paper.ablation import (
     variant_overrides,
     write_ablation,
 )
-from codesign.cli import main as cli_main
-from codesign.controllers import make_controller
-from codesign.controllers.robust import deadbeat_mu0
 from codesign.problem import build_problem
 from codesign.reaching import sgn
 from codesign.runner import run_controller

@@ -8,8 +8,8 @@ import math
 
 import pytest
 
-from codesign.paper import claims as C
 from codesign.cli import main as cli_main
+from codesign.paper import claims as C
 from codesign.runner import run_controller
 from codesign.study import load_study
 

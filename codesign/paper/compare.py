@@ -235,8 +235,8 @@ def grid_rows(
     if workers == 1:
         for h, cell in items:
             if progress:
-                progress(f"[{cell['case']}] {cell['controller']} " + " ".join(
-                    f"{k}={cell[k]}" for k in ("formulation", "solver", "init") if cell[k] is not None) + " …")
+                axes = [f"{k}={cell[k]}" for k in ("formulation", "solver", "init") if cell[k] is not None]
+                progress(" ".join([f"[{cell['case']}]", cell["controller"], *axes, "…"]))
             results.extend(run_cells_chunk({}, [(h, cell)], "python", False))
     else:
         executor = ProcessExecutor(workers, task=run_cells_chunk)
