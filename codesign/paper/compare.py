@@ -260,10 +260,6 @@ def compare_rows(
     return grid_rows(cells, ax["workers"], progress)
 
 
-def _fmt(v: Any, digits: int = 3) -> str:
-    return md_cell(v, f"{{:.{digits}g}}", "never")
-
-
 def markdown(rows: Sequence[Mapping[str, Any]], refused: Sequence[Mapping[str, Any]] = ()) -> str:
     head = ["case", "formulation", "solver", "init", "settling", "IAE", "chattering", "max abs u",
             "max norm G", "failures", "ill-posed", "status", "median solve us", "handling"]
@@ -271,7 +267,7 @@ def markdown(rows: Sequence[Mapping[str, Any]], refused: Sequence[Mapping[str, A
             "max_G_norm", "fallback_steps", "ill_posed_steps", "status", "median_solve_us", "handling"]
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
     for r in rows:
-        cells = [_fmt(r.get(k)) if k != "median_solve_us" else _fmt(r.get(k), 2) for k in keys]
+        cells = [md_cell(r.get(k), "{:.2g}" if k == "median_solve_us" else "{:.3g}", "never") for k in keys]
         lines.append("| " + " | ".join(c.replace("|", "/") for c in cells) + " |")
     for r in refused:
         lines.append(f"\nRefused: {r['case']} {r['formulation']} × {r['solver']}: {r['refused']}")
@@ -282,7 +278,7 @@ def _cell(r: Mapping[str, Any]) -> str:
     if r["status"] != "ok":
         return r["status"].replace("diverged at k=", "div@")
     settle = "never" if r.get("settling_step") is None else f"k={r['settling_step']}"
-    return f"{settle}, ‖G‖≤{_fmt(r.get('max_G_norm'), 2)}"
+    return f"{settle}, ‖G‖≤{md_cell(r.get('max_G_norm'), '{:.2g}', 'never')}"
 
 
 def pivot_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
@@ -323,7 +319,7 @@ def figure(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
                 continue
             i, j = forms.index(r["formulation"]), cols.index((r["solver"], r["init"]))
             Z[i, j] = math.log10(max(r["max_G_norm"], 1e-3))
-            txt = "div" if r["status"] != "ok" else _fmt(r["settling_step"])
+            txt = "div" if r["status"] != "ok" else md_cell(r["settling_step"], none="never")
             ax.text(j, i, txt, ha="center", va="center", fontsize=7)
         im = ax.imshow(Z, cmap="viridis", vmin=-1, vmax=5, aspect="auto")
         ax.set_xticks(range(len(cols)), [f"{s}\n{i}" for s, i in cols], fontsize=7)
