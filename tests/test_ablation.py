@@ -13,12 +13,11 @@ from codesign.controllers.robust import deadbeat_mu0
 from codesign.paper.ablation import (
     VARIANTS,
     SweepGrid,
-    ablation_csv,
     run_ablation,
     steady_chattering,
     variant_overrides,
-    write_ablation,
 )
+from codesign.paper.ablation_report import ablation_csv, write_ablation
 from codesign.problem import build_problem
 from codesign.reaching import sgn
 from codesign.runner import run_controller

@@ -23,7 +23,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from codesign.errors import ConfigError
-    from codesign.paper.ablation import FULL_GRID, QUICK_GRID, ablation_md, run_ablation, write_ablation
+    from codesign.paper.ablation import FULL_GRID, QUICK_GRID, run_ablation
+    from codesign.paper.ablation_report import ablation_md, write_ablation
 
     if args.jobs is not None and args.jobs < 1:
         raise ConfigError("--jobs", f"expected an integer >= 1, got {args.jobs}")

@@ -2,7 +2,8 @@
 
 - :mod:`codesign.paper.reproduce`: Section IV's Figures 1–3 and the summary (``codesign reproduce``);
 - :mod:`codesign.paper.claims`: the claims ledger (``codesign claims``);
-- :mod:`codesign.paper.ablation`: IMSMC's ingredients one by one (``codesign ablation``);
+- :mod:`codesign.paper.ablation`, :mod:`codesign.paper.ablation_report`: IMSMC's ingredients one
+  by one, and their table and figure (``codesign ablation``);
 - :mod:`codesign.paper.compare`: the formulation × solver × init grid (``codesign run
   formulations-compare``), run through :mod:`codesign.sweep.executors`;
 - :mod:`codesign.paper.settling`: the same grid for one formulation beside the robust law

@@ -193,7 +193,24 @@ def _failed(row: Mapping[str, Any], error: str) -> dict[str, Any]:
 def run_cells_chunk(
     base: Mapping[str, Any], items: Sequence[tuple[str, dict[str, Any]]], engine: str, keep_trajectory: bool
 ) -> list[dict[str, Any]]:
-    """The worker task (:class:`codesign.sweep.executors.ProcessExecutor`'s ``task``)."""
+    """The worker task (:class:`codesign.sweep.executors.ProcessExecutor`'s ``task``).
+
+    Parameters
+    ----------
+    base : mapping
+        Unused (the executor's protocol).
+    items : sequence of (str, dict)
+        ``(index, cell)`` pairs.
+    engine : str
+        Unused.
+    keep_trajectory : bool
+        Unused.
+
+    Returns
+    -------
+    list of dict
+        ``{config_hash, row}`` per item.
+    """
     return [{"config_hash": h, "row": run_cell(cell)} for h, cell in items]
 
 
@@ -253,7 +270,22 @@ def grid_rows(
 def compare_rows(
     table: Mapping[str, Any], case_overrides: Sequence[str] = (), progress: Progress = None
 ) -> tuple[list[dict], list[dict]]:
-    """``(rows, refused)`` for the grid of a ``[compare]`` table, in axis order."""
+    """``(rows, refused)`` for the grid of a ``[compare]`` table, in axis order.
+
+    Parameters
+    ----------
+    table : mapping
+        The ``[compare]`` table.
+    case_overrides : sequence of str
+        ``--set`` strings for every case.
+    progress : callable, optional
+        Receives progress lines.
+
+    Returns
+    -------
+    (list of dict, list of dict)
+        Rows and refused cells.
+    """
     ax = _axes(table)
     cells = grid_cells(ax["studies"], ax["formulations"], ax["solvers"], ax["inits"], case_overrides,
                        ax["formulation_params"])
@@ -261,6 +293,20 @@ def compare_rows(
 
 
 def markdown(rows: Sequence[Mapping[str, Any]], refused: Sequence[Mapping[str, Any]] = ()) -> str:
+    """The grid as one Markdown table (timing included).
+
+    Parameters
+    ----------
+    rows : sequence of mappings
+        Grid rows.
+    refused : sequence of mappings
+        Refused cells, listed below the table.
+
+    Returns
+    -------
+    str
+        ``compare.md``'s text.
+    """
     head = ["case", "formulation", "solver", "init", "settling", "IAE", "chattering", "max abs u",
             "max norm G", "failures", "ill-posed", "status", "median solve us", "handling"]
     keys = ["case", "formulation", "solver", "init", "settling_step", "iae", "chattering", "max_abs_u",
@@ -283,7 +329,18 @@ def _cell(r: Mapping[str, Any]) -> str:
 
 def pivot_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     """One table per init policy: formulation × (case, solver), each cell the outcome
-    (settling step and max ‖G‖, or the divergence step): the README's summary."""
+    (settling step and max ‖G‖, or the divergence step): the README's summary.
+
+    Parameters
+    ----------
+    rows : sequence of mappings
+        Grid rows.
+
+    Returns
+    -------
+    str
+        ``compare-summary.md``'s text.
+    """
     cases = list(dict.fromkeys(r["case"] for r in rows))
     solvers = list(dict.fromkeys(r["solver"] for r in rows))
     out = []
@@ -301,7 +358,19 @@ def pivot_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
 
 def figure(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
     """Per case: log10 max ‖G‖ as a heat map (formulation × solver/init), settling step or
-    'div' written in each cell."""
+    'div' written in each cell.
+
+    Parameters
+    ----------
+    rows : sequence of mappings
+        Grid rows.
+    path : Path
+        The image file.
+
+    Returns
+    -------
+    None
+    """
     import matplotlib
 
     matplotlib.use("Agg")

@@ -38,7 +38,22 @@ COLUMNS = (
 def sweep(
     study_spec: str, overrides: Sequence[str], values: Sequence[float]
 ) -> list[dict[str, Any]]:
-    """One ``mfac`` run per ``φ̂(0)``; settling of ``|y|`` with the study's ``metrics.tol``."""
+    """One ``mfac`` run per ``φ̂(0)``; settling of ``|y|`` with the study's ``metrics.tol``.
+
+    Parameters
+    ----------
+    study_spec : str
+        Built-in study or TOML path.
+    overrides : sequence of str
+        ``--set`` strings.
+    values : sequence of float
+        The φ̂(0) values (non-zero).
+
+    Returns
+    -------
+    list of dict
+        One row per value (:data:`COLUMNS`).
+    """
     from codesign.metrics import settled_from
     from codesign.runner import run_controller
     from codesign.study import load_study
@@ -75,10 +90,36 @@ def sweep(
 
 
 def table_csv(rows: Sequence[dict[str, Any]]) -> str:
+    """The sweep as CSV.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        From :func:`sweep`.
+
+    Returns
+    -------
+    str
+        ``phi0_sweep.csv``'s text.
+    """
     return csv_text(rows, COLUMNS)
 
 
 def table_md(rows: Sequence[dict[str, Any]], title: str) -> str:
+    """The sweep as a Markdown table.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        From :func:`sweep`.
+    title : str
+        The heading.
+
+    Returns
+    -------
+    str
+        ``phi0_sweep.md``'s text.
+    """
     n_div = sum(r["diverged"] == "yes" for r in rows)
     lines = [
         f"# {title}",
@@ -97,6 +138,21 @@ def table_md(rows: Sequence[dict[str, Any]], title: str) -> str:
 
 
 def plot_sweep(rows: Sequence[dict[str, Any]], path: Path, title: str) -> None:
+    """Final and max |y| against φ̂(0), the diverged values marked.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        From :func:`sweep`.
+    path : Path
+        The image file.
+    title : str
+        The title.
+
+    Returns
+    -------
+    None
+    """
     from codesign.figures import plt
 
     phi = np.array([r["phi0"] for r in rows])
@@ -126,7 +182,28 @@ def write_phi0(
     progress: Callable[[str], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Run the sweep and write ``phi0_sweep.csv``/``.md``/``.png`` and ``provenance.json``
-    into ``out`` (atomically); returns the rows."""
+    into ``out`` (atomically); returns the rows.
+
+    Parameters
+    ----------
+    study_spec : str
+        Built-in study or TOML path.
+    overrides : sequence of str
+        ``--set`` strings.
+    values : sequence of float
+        The φ̂(0) values.
+    out : Path
+        The folder.
+    force : bool
+        Replace a folder that is not a codesign output.
+    progress : callable, optional
+        Receives progress lines.
+
+    Returns
+    -------
+    list of dict
+        The rows.
+    """
     from codesign.results import atomic_dir, provenance, write_json, write_text_atomic
 
     if progress:

@@ -27,6 +27,8 @@ DEFAULT_OUT = Path(__file__).resolve().parents[2] / "paper_figures" / "output"
 
 @dataclass(frozen=True)
 class FigureSpec:
+    """One figure of Section IV: its study, the methods it shows, its panels and title."""
+
     name: str
     study: str
     controllers: tuple[str, ...]
@@ -60,10 +62,34 @@ def _row(study: str, name: str, run: ControllerRun) -> dict[str, Any]:
 
 
 def summary_rows(results: Mapping[str, Mapping[str, ControllerRun]]) -> list[dict[str, Any]]:
+    """The summary table rows.
+
+    Parameters
+    ----------
+    results : mapping
+        ``{study: {controller: ControllerRun}}``.
+
+    Returns
+    -------
+    list of dict
+        One row per study × controller (:data:`SUMMARY_FIELDS`).
+    """
     return [_row(study, name, run) for study, runs in results.items() for name, run in runs.items()]
 
 
 def summary_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The summary as Markdown.
+
+    Parameters
+    ----------
+    rows : sequence of mappings
+        From :func:`summary_rows`.
+
+    Returns
+    -------
+    str
+        ``summary.md``'s text.
+    """
     head = ["study", "controller", *SUMMARY_FIELDS]
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     out += ["| " + " | ".join(md_cell(r.get(h), "{:.4g}") for h in head) + " |" for r in rows]
@@ -71,13 +97,38 @@ def summary_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
 
 
 def summary_csv(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The summary as deterministic CSV.
+
+    Parameters
+    ----------
+    rows : sequence of mappings
+        From :func:`summary_rows`.
+
+    Returns
+    -------
+    str
+        ``summary.csv``'s text.
+    """
     return csv_text(rows, ["study", "controller", *SUMMARY_FIELDS])
 
 
 def run_figures(
     names: Sequence[str], progress: Callable[[str], None] | None = None
 ) -> tuple[dict[str, Study], dict[str, dict[str, ControllerRun]]]:
-    """Run each figure's study with its methods (each study once, with the union of methods)."""
+    """Run each figure's study with its methods (each study once, with the union of methods).
+
+    Parameters
+    ----------
+    names : sequence of str
+        Figure names (keys of :data:`FIGURES`).
+    progress : callable, optional
+        Receives one line per run.
+
+    Returns
+    -------
+    (dict, dict)
+        ``{study: Study}`` and ``{study: {controller: ControllerRun}}``.
+    """
     wanted: dict[str, list[str]] = {}
     for n in names:
         spec = FIGURES[n]
@@ -101,7 +152,26 @@ def reproduce(
     force: bool = False,
     extra: Callable[[Path, dict[str, Study], dict[str, dict[str, ControllerRun]]], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Run, plot and write everything; ``extra`` may add files (e.g. the claims ledger)."""
+    """Run, plot and write everything; ``extra`` may add files (e.g. the claims ledger).
+
+    Parameters
+    ----------
+    out : Path
+        The output folder.
+    names : sequence of str
+        Figure names.
+    progress : callable, optional
+        Receives progress lines.
+    force : bool
+        Replace a folder that is not a codesign output.
+    extra : callable, optional
+        ``extra(folder, studies, results)`` writes more files.
+
+    Returns
+    -------
+    list of dict
+        The summary rows.
+    """
     t0 = time.perf_counter()
     studies, results = run_figures(names, progress)
     rows = summary_rows(results)

@@ -21,28 +21,101 @@ RECONSTRUCTED = "for our reconstruction of the baseline (docs/baselines.md)"
 
 
 def fmt_settle(v: int | None) -> str:
+    """A settling step for the evidence.
+
+    Parameters
+    ----------
+    v : int or None
+        A settling step.
+
+    Returns
+    -------
+    str
+        ``k = v`` or ``never``.
+    """
     return "never" if v is None else f"k = {v}"
 
 
 def fmt_steps(v: int | None) -> str:
+    """A number of steps for the evidence.
+
+    Parameters
+    ----------
+    v : int or None
+        A number of steps.
+
+    Returns
+    -------
+    str
+        ``v steps`` or ``never``.
+    """
     return "never" if v is None else f"{v} steps"
 
 
 def recovery_of(run: ControllerRun) -> int | None:
+    """The recovery steps after the burst.
+
+    Parameters
+    ----------
+    run : ControllerRun
+        One run.
+
+    Returns
+    -------
+    int or None
+        Recovery steps after the first disturbance window.
+    """
     return (run.metrics.get("disturbances") or [{}])[0].get("recovery_steps")
 
 
 def imsmc_shape(run: ControllerRun) -> dict[str, Any]:
+    """How much of IMSMC was used: max |G(k+1)|, max |L|, status.
+
+    Parameters
+    ----------
+    run : ControllerRun
+        One run.
+
+    Returns
+    -------
+    dict
+        ``max_abs_G``, ``max_abs_L``, ``status``.
+    """
     max_G, max_L = law_extent(run)
     return {"max_abs_G": max_G, "max_abs_L": max_L, "status": run.metrics["status"]}
 
 
 def degenerate(d: Mapping[str, Any]) -> bool:
-    """IMSMC used no co-designed surface and no input mapping at any step."""
+    """IMSMC used no co-designed surface and no input mapping at any step.
+
+    Parameters
+    ----------
+    d : mapping
+        The claim's measurement.
+
+    Returns
+    -------
+    bool
+        True if max |G| and max |L| are both 0.
+    """
     return d.get("max_abs_G") == 0.0 and d.get("max_abs_L") == 0.0
 
 
 def reason_text(d: Mapping[str, Any], what: str) -> str:
+    """The evidence that the surrogate law explains the number.
+
+    Parameters
+    ----------
+    d : mapping
+        The claim's measurement.
+    what : str
+        The number the surrogate law reproduces.
+
+    Returns
+    -------
+    str
+        The evidence sentence.
+    """
     return (
         f"IMSMC used G(k+1) = 0 and L = 0 at every step (max |G| = {d['max_abs_G']:g}, max |L| = "
         f"{d['max_abs_L']:g}): it is the robust law with G ≡ 0 and Algorithm 1's clipped deadbeat μ0. "
@@ -51,7 +124,18 @@ def reason_text(d: Mapping[str, Any], what: str) -> str:
 
 
 def worse(a: int | None, b: int | None) -> bool:
-    """Recovery ``a`` strictly worse than ``b`` ("never" is the worst)."""
+    """Recovery ``a`` strictly worse than ``b`` ("never" is the worst).
+
+    Parameters
+    ----------
+    a, b : int or None
+        Recovery steps (``None``: never).
+
+    Returns
+    -------
+    bool
+        Whether ``a`` is strictly worse.
+    """
     if a is None:
         return b is not None
     return b is not None and a > b

@@ -39,6 +39,18 @@ __all__ = [
 
 
 def judge_lmi(d: Mapping[str, Any]) -> tuple[str, str]:
+    """C1: Lemma 1's G from SCS agrees with the paper's to 5e-5.
+
+    Parameters
+    ----------
+    d : mapping
+        The claim's measurement.
+
+    Returns
+    -------
+    (str, str)
+        Verdict and evidence.
+    """
     g, c = d["G_scs"], d["G_clarabel"]
     text = (
         f"SCS gives G = [{g[0]:.5f} {g[1]:.5f}], max deviation {d['max_deviation']:.1e} from the paper's "
@@ -96,7 +108,18 @@ def _measure_faster(study: str) -> Callable[[RunCache], dict[str, Any]]:
 
 
 def judge_faster(d: Mapping[str, Any]) -> tuple[str, str]:
-    """IMSMC settles strictly earlier than the baseline; the reason check of the module doc."""
+    """IMSMC settles strictly earlier than the baseline; the reason check of the module doc.
+
+    Parameters
+    ----------
+    d : mapping
+        The claim's measurement.
+
+    Returns
+    -------
+    (str, str)
+        Verdict and evidence.
+    """
     a, b = d["imsmc_settling"], d["baseline_settling"]
     text = f"Settling: IMSMC {fmt_settle(a)}, {d['baseline']} {fmt_settle(b)}."
     if "warm_settling" in d:
@@ -131,6 +154,18 @@ def _measure_c3(runs: RunCache) -> dict[str, Any]:
 
 
 def judge_adaptive_speed(d: Mapping[str, Any]) -> tuple[str, str]:
+    """C4: the adaptive law settles before the robust law.
+
+    Parameters
+    ----------
+    d : mapping
+        The claim's measurement.
+
+    Returns
+    -------
+    (str, str)
+        Verdict and evidence.
+    """
     a, b = d["adaptive_settling"], d["robust_settling"]
     text = (
         f"Settling, case 1: adaptive {fmt_settle(a)}, robust {fmt_settle(b)} (case 2: adaptive "
@@ -164,6 +199,18 @@ def _measure_adaptive_speed(runs: RunCache) -> dict[str, Any]:
 
 
 def judge_adaptive_recovery(d: Mapping[str, Any]) -> tuple[str, str]:
+    """C5: the adaptive law recovers from the burst slower than the robust law and IMSMC.
+
+    Parameters
+    ----------
+    d : mapping
+        The claim's measurement.
+
+    Returns
+    -------
+    (str, str)
+        Verdict and evidence.
+    """
     a = d["adaptive_recovery"]
     text = (
         f"Recovery after the burst, case 1: adaptive {fmt_steps(a)}, robust {fmt_steps(d['robust_recovery'])}, "
@@ -194,6 +241,18 @@ def _measure_adaptive_recovery(runs: RunCache) -> dict[str, Any]:
 
 
 def judge_chattering(d: Mapping[str, Any]) -> tuple[str, str]:
+    """C6: IMSMC's steady TV(u) is no larger than the robust and adaptive laws'; the reason check.
+
+    Parameters
+    ----------
+    d : mapping
+        The claim's measurement.
+
+    Returns
+    -------
+    (str, str)
+        Verdict and evidence.
+    """
     a = d["imsmc_steady"]
     text = (
         f"Steady TV(u), k = 150…199: IMSMC {a:.3g}, robust {d['robust_steady']:.3g}, adaptive "
@@ -230,6 +289,18 @@ def _measure_chattering(runs: RunCache) -> dict[str, Any]:
 
 
 def judge_burst(d: Mapping[str, Any]) -> tuple[str, str]:
+    """C7: IMSMC recovers from the burst sooner than both baselines; the reason check.
+
+    Parameters
+    ----------
+    d : mapping
+        The claim's measurement.
+
+    Returns
+    -------
+    (str, str)
+        Verdict and evidence.
+    """
     a = d["imsmc_recovery"]
     text = (
         f"Recovery after the burst, case 1: IMSMC {fmt_steps(a)}, robust {fmt_steps(d['robust_recovery'])}, adaptive "
@@ -261,6 +332,18 @@ def _no_larger(a: float | None, b: float | None) -> bool:
 
 
 def judge_case2(d: Mapping[str, Any]) -> tuple[str, str]:
+    """C8: at Δ = 2, IMSMC's settling, recovery and IAE are no larger than the robust law's; the reason check.
+
+    Parameters
+    ----------
+    d : mapping
+        The claim's measurement.
+
+    Returns
+    -------
+    (str, str)
+        Verdict and evidence.
+    """
     keys = ("settling", "recovery", "iae")
     text = (
         f"Case 2 (Δ = 2): IMSMC settles at {fmt_settle(d['imsmc_settling'])}, recovers in "
@@ -295,6 +378,18 @@ def _measure_case2(runs: RunCache) -> dict[str, Any]:
 
 
 def judge_tuning(d: Mapping[str, Any]) -> tuple[str, str]:
+    """C16: not testable (a statement about the design process).
+
+    Parameters
+    ----------
+    d : mapping
+        The claim's measurement.
+
+    Returns
+    -------
+    (str, str)
+        Verdict and evidence.
+    """
     return UNTESTABLE, (
         "A statement about how the baseline's parameters were found (by trial and error) and about "
         "'application efficiency'; no closed-loop measurement can confirm or refute it. Related, and "

@@ -30,7 +30,20 @@ __all__ = ["judge_phi0", "judge_model_use"]
 
 
 def y_settling(run: ControllerRun, study: Study) -> int | None:
-    """First k after which |y(k)| ≤ tol until the disturbance (the mfac-phi0 definition)."""
+    """First k after which |y(k)| ≤ tol until the disturbance (the mfac-phi0 definition).
+
+    Parameters
+    ----------
+    run : ControllerRun
+        One run.
+    study : Study
+        Its study (output matrix, tolerance).
+
+    Returns
+    -------
+    int or None
+        The settling step of ``|y|``.
+    """
     from codesign.metrics import settled_from
 
     assert study.output is not None
@@ -39,6 +52,18 @@ def y_settling(run: ControllerRun, study: Study) -> int | None:
 
 
 def judge_phi0(d: Mapping[str, Any]) -> tuple[str, str]:
+    """C9: every φ̂(0) < 40 diverges and φ̂(0) = 40 does not.
+
+    Parameters
+    ----------
+    d : mapping
+        The claim's measurement.
+
+    Returns
+    -------
+    (str, str)
+        Verdict and evidence.
+    """
     lo, hi = d["final_abs_y_range"]
     text = (
         f"φ̂(0) = 1, 2, …, 60: {len(d['diverged_phi0'])} of 60 runs diverge ({d['diverged_below_40']} of the "
@@ -98,6 +123,18 @@ def _measure_faster_y(runs: RunCache) -> dict[str, Any]:
 
 
 def judge_model_use(d: Mapping[str, Any]) -> tuple[str, str]:
+    """C15: whether u(0) depends on the model IMSMC is given.
+
+    Parameters
+    ----------
+    d : mapping
+        The claim's measurement.
+
+    Returns
+    -------
+    (str, str)
+        Verdict and evidence.
+    """
     uses_model = d["u0_nominal"] != d["u0_perturbed_A"]
     text = (
         f"u(0) with the nominal A: {d['u0_nominal']:.6g}; with 1.1·A: {d['u0_perturbed_A']:.6g}. "

@@ -79,6 +79,8 @@ Judge = Callable[[Mapping[str, Any]], tuple[str, str]]
 
 @dataclass(frozen=True)
 class Claim:
+    """One claim of the paper: its texts, its measurement and its judge (see :func:`register_claim`)."""
+
     id: str
     claim: str
     source: str
@@ -147,6 +149,13 @@ def registered_claims() -> tuple[Claim, ...]:
 
 
 def claim_ids() -> list[str]:
+    """The registered claim ids, in ledger order.
+
+    Returns
+    -------
+    list of str
+        C1, C2, …
+    """
     return [c.id for c in registered_claims()]
 
 
@@ -155,7 +164,22 @@ def evaluate(
     runs: RunCache | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> list[Entry]:
-    """Measure and judge the claims (all, or the ids in ``only``, in ledger order)."""
+    """Measure and judge the claims (all, or the ids in ``only``, in ledger order).
+
+    Parameters
+    ----------
+    only : sequence of str, optional
+        Claim ids (default: all).
+    runs : RunCache, optional
+        Runs to reuse.
+    progress : callable, optional
+        Receives one line per claim.
+
+    Returns
+    -------
+    list of Entry
+        The ledger, in id order.
+    """
     from codesign.errors import ConfigError
 
     wanted = set(only or claim_ids())
@@ -181,6 +205,18 @@ def evaluate(
 
 
 def ledger_json(entries: Sequence[Entry]) -> str:
+    """The ledger as a JSON list.
+
+    Parameters
+    ----------
+    entries : sequence of Entry
+        The ledger.
+
+    Returns
+    -------
+    str
+        ``claims.json``'s text.
+    """
     return json.dumps([asdict(e) for e in entries], indent=2, ensure_ascii=False) + "\n"
 
 
@@ -189,6 +225,18 @@ def _cell(text: str) -> str:
 
 
 def ledger_markdown(entries: Sequence[Entry]) -> str:
+    """The ledger as Markdown: the table, then the criteria.
+
+    Parameters
+    ----------
+    entries : sequence of Entry
+        The ledger.
+
+    Returns
+    -------
+    str
+        ``claims.md``'s text.
+    """
     counts = {v: sum(e.verdict == v for e in entries) for v in VERDICTS}
     lines = [
         "# Claims ledger",
@@ -212,7 +260,19 @@ def ledger_markdown(entries: Sequence[Entry]) -> str:
 
 
 def write_ledger(folder: Path, entries: Sequence[Entry]) -> None:
-    """``claims.md`` and ``claims.json`` into an existing folder."""
+    """``claims.md`` and ``claims.json`` into an existing folder.
+
+    Parameters
+    ----------
+    folder : Path
+        An existing folder.
+    entries : sequence of Entry
+        The ledger.
+
+    Returns
+    -------
+    None
+    """
     from codesign.results import write_text_atomic
 
     write_text_atomic(Path(folder) / "claims.md", ledger_markdown(entries))
@@ -222,5 +282,19 @@ def write_ledger(folder: Path, entries: Sequence[Entry]) -> None:
 def reproduce_extra(
     folder: Path, studies: Mapping[str, Study], results: Mapping[str, Mapping[str, ControllerRun]]
 ) -> None:
-    """The ``extra`` hook of :func:`codesign.paper.reproduce.reproduce`: the ledger, reusing its runs."""
+    """The ``extra`` hook of :func:`codesign.paper.reproduce.reproduce`: the ledger, reusing its runs.
+
+    Parameters
+    ----------
+    folder : Path
+        reproduce's output folder.
+    studies : mapping
+        ``{name: Study}``.
+    results : mapping
+        ``{study: {controller: ControllerRun}}``.
+
+    Returns
+    -------
+    None
+    """
     write_ledger(folder, evaluate(runs=RunCache(results)))

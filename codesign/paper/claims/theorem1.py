@@ -44,6 +44,18 @@ def _segments_in_band(sn: np.ndarray, omega: float, start: int, end: int) -> tup
 
 
 def judge_band(d: Mapping[str, Any]) -> tuple[str, str]:
+    """C11: the band ‖s‖ ≤ Ω is reached and kept before and after the burst; the hypothesis check.
+
+    Parameters
+    ----------
+    d : mapping
+        The claim's measurement.
+
+    Returns
+    -------
+    (str, str)
+        Verdict and evidence.
+    """
     parts, stays, applies, within = [], True, True, True
     for case, c in d.items():
         ok = c["reaching_step"] is not None and c["exits_before_burst"] == 0
@@ -177,6 +189,18 @@ def _measure_stability(overrides: Sequence[str]) -> Callable[[RunCache], dict[st
 
 
 def judge_stability(d: Mapping[str, Any]) -> tuple[str, str]:
+    """C12, C13: every G(k+1) used is Schur stable and certified by Lemma 1.
+
+    Parameters
+    ----------
+    d : mapping
+        The claim's measurement.
+
+    Returns
+    -------
+    (str, str)
+        Verdict and evidence.
+    """
     parts, ok, trivial = [], True, True
     for case, c in d.items():
         ok &= c["nominal_stable"] == c["distinct_G"] and c["certified"] == c["certify_checked"]
@@ -226,6 +250,18 @@ def _measure_c13(runs: RunCache) -> dict[str, Any]:
 
 
 def judge_source(d: Mapping[str, Any]) -> tuple[str, str]:
+    """C14: IMSMC's speed-up is not reproduced by the μ0 rule with G ≡ 0.
+
+    Parameters
+    ----------
+    d : mapping
+        The claim's measurement.
+
+    Returns
+    -------
+    (str, str)
+        Verdict and evidence.
+    """
     text = " ".join(
         f"{case}: IMSMC {fmt_settle(c['imsmc'])}, robust {fmt_settle(c['robust'])}, "
         f"robust + μ0 rule {fmt_settle(c['robust_mu0'])}, "

@@ -1,0 +1,237 @@
+"""The ablation's table, figure and folder: ``ablation.csv``, ``ablation_sweep.csv``,
+``ablation.md``, ``ablation.png`` and ``provenance.json`` (rows from
+:func:`codesign.paper.ablation.run_ablation`)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from codesign.paper.ablation import CASES, ROW_FIELDS, STEADY_STEPS, VARIANTS, SweepGrid, Variant
+from codesign.runner import ControllerRun
+from codesign.study import load_study
+from codesign.tables import csv_text, md_cell
+
+__all__ = ["ablation_csv", "sweep_csv", "ablation_md", "plot_ablation", "write_ablation"]
+
+
+def ablation_csv(rows: Sequence[Mapping[str, Any]]) -> str:
+    """Deterministic CSV: floats by ``repr``, empty for none.
+
+    Parameters
+    ----------
+    rows : sequence of mappings
+        From :func:`run_ablation`.
+
+    Returns
+    -------
+    str
+        The CSV text (:data:`ROW_FIELDS`).
+    """
+    return csv_text(rows, ROW_FIELDS)
+
+
+def sweep_csv(sweep: Sequence[Mapping[str, Any]]) -> str:
+    """Success rate and settling median per variant and Δ (codesign.sweep.report's cells).
+
+    Parameters
+    ----------
+    sweep : sequence of mappings
+        Sweep rows from :func:`run_sweep_grid`.
+
+    Returns
+    -------
+    str
+        The CSV text.
+    """
+    from codesign.sweep.report import robustness_table, table_csv
+
+    runs = [{"controller": r["variant"], "set": {}, "disturbance_scale": 1.0, **r} for r in sweep]
+    return table_csv(robustness_table(runs))
+
+
+def ablation_md(rows: Sequence[Mapping[str, Any]], grid: SweepGrid | None) -> str:
+    """The table of the README and docs/ablation.md.
+
+    Parameters
+    ----------
+    rows : sequence of mappings
+        From :func:`run_ablation`.
+    grid : SweepGrid or None
+        The sweep, for the notes.
+
+    Returns
+    -------
+    str
+        The Markdown table and its notes.
+    """
+    sweep_head = (
+        f"sweep: Δ ∈ [{grid.delta[0]:g}, {grid.delta[1]:g}] ({grid.delta[2]} values) × {grid.x0_samples} random "
+        f"x(0), {grid.study}"
+        if grid
+        else "no sweep"
+    )
+    out = [
+        "| variant | μ0 | surface | mapping | case 1 settling | case 1 IAE | case 1 steady TV(u) | case 1 recovery "
+        "| case 2 settling | case 2 IAE | case 2 recovery | max abs G | max abs L | sweep success | "
+        "success, abs Δ ≤ 1 | sweep median settling |",
+        "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+
+        def st(i: int, r: Mapping[str, Any] = r) -> str:
+            s = r[f"case{i}_settling_step"]
+            return ("never" if s is None else str(s)) + ("" if r[f"case{i}_status"] == "ok" else " (diverged)")
+
+        rec = [md_cell(r[f"case{i}_recovery_steps"]) for i in (1, 2)]
+        gmax = max(r["case1_max_abs_G"], r["case2_max_abs_G"])
+        lmax = max(r["case1_max_abs_L"], r["case2_max_abs_L"])
+        out.append(
+            f"| {r['variant']} | {r['mu0']} | {r['surface']} | {r['mapping']} | {st(1)} "
+            f"| {md_cell(r['case1_iae'], '{:.1f}')} "
+            f"| {md_cell(r['case1_steady_chattering'], '{:.3g}')} | {rec[0]} | {st(2)} "
+            f"| {md_cell(r['case2_iae'], '{:.1f}')} "
+            f"| {rec[1]} | {gmax:.3g} | {lmax:.3g} | {md_cell(r['sweep_success'], '{:.0%}')} "
+            f"| {md_cell(r['sweep_success_unit'], '{:.0%}')} | {md_cell(r['sweep_settling_median'], '{:g}')} |"
+        )
+    notes = [
+        "",
+        f"Settling: first k after which ‖x‖ ≤ 0.05 until the disturbance (k = 50); recovery: steps after "
+        f"the window ends (k = 95) until ‖x‖ ≤ 0.05 for good; steady TV(u): Σ|u(k) − u(k−1)| over the last "
+        f"{STEADY_STEPS} steps; max abs G / L over both cases, the surfaces and mapping coefficients the law "
+        f"used. Success: status ok and settled before the disturbance ({sweep_head}).",
+    ]
+    return "\n".join(out + notes) + "\n"
+
+
+def _present(runs: Mapping[str, Mapping[str, ControllerRun]]) -> list[Variant]:
+    return [v for v in VARIANTS if v.name in runs[CASES[0]]]
+
+
+def plot_ablation(
+    runs: Mapping[str, Mapping[str, ControllerRun]],
+    sweep: Sequence[Mapping[str, Any]],
+    path: Path,
+) -> None:
+    """‖x(k)‖ in both cases (log scale) and the sweep's success rate against Δ, for the
+    variants in ``runs``.
+
+    Parameters
+    ----------
+    runs : mapping
+        ``{case: {variant or controller name: ControllerRun}}``.
+    sweep : sequence of mappings
+        Sweep rows (empty: no sweep panel).
+    path : Path
+        The image file.
+
+    Returns
+    -------
+    None
+    """
+    from codesign.figures import plt, shade_windows
+
+    variants = _present(runs)
+
+    ncols = 3 if sweep else 2
+    fig, axes = plt.subplots(1, ncols, figsize=(5.0 * ncols, 4.2))
+
+    def style(i: int, v: Variant) -> dict[str, Any]:
+        # IMSMC wide and pale underneath: the variants equal to it are drawn on top of it
+        if v.name == "imsmc":
+            return {"color": "C3", "lw": 5.0, "alpha": 0.35, "ls": "-"}
+        return {"color": f"C{i}" if i != 3 else "k", "lw": 1.2, "ls": ["-", "--", "-.", ":"][i % 4]}
+
+    for ax, case in zip(axes, CASES, strict=False):
+        first = next(iter(runs[case].values()))
+        study = load_study(case, warn=False)
+        shade_windows(ax, study.plant.disturbance)
+        for i, v in enumerate(variants):
+            n = np.linalg.norm(runs[case][v.name].trajectory.x, axis=1)
+            ax.semilogy(np.arange(n.size), n, label=v.name, **style(i, v))
+        ax.axhline(0.05, color="0.4", lw=0.8, ls=":")
+        ax.set_ylim(1e-4, 1e3)
+        ax.set_xlim(0, first.trajectory.x.shape[0] - 1)
+        ax.set_xlabel("$k$")
+        ax.set_ylabel(r"$\|x(k)\|$")
+        ax.set_title(f"{case}: Δ = {study.plant.delta.item():g}", fontsize=10)
+        ax.grid(alpha=0.3, which="both")
+    if sweep:
+        ax = axes[-1]
+        ax.axvspan(-1, 1, color="0.9")
+        for i, v in enumerate(variants):
+            mine = [r for r in sweep if r["variant"] == v.name]
+            ds = sorted({r["delta"] for r in mine})
+            rate = [
+                np.mean([r["status"] == "ok" and r["settling_step"] is not None for r in mine if r["delta"] == d])
+                for d in ds
+            ]
+            ax.plot(ds, rate, marker=".", label=v.name, **style(i, v))
+        ax.set_xlabel("Δ")
+        ax.set_ylabel("success rate (ok and settled)")
+        ax.set_ylim(-0.03, 1.03)
+        ax.set_title("Sweep over Δ × x(0)", fontsize=10)
+        ax.grid(alpha=0.3)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=5, frameon=False, fontsize=8)
+    fig.suptitle("Ablation: which IMSMC ingredient gives the speed-up")
+    fig.tight_layout(rect=(0, 0.1, 1, 0.96))
+    fig.savefig(path, dpi=130, metadata={"Software": None})
+    plt.close(fig)
+
+
+def write_ablation(
+    out: Path,
+    rows: Sequence[Mapping[str, Any]],
+    runs: Mapping[str, Mapping[str, ControllerRun]],
+    sweep: Sequence[Mapping[str, Any]],
+    grid: SweepGrid | None,
+    force: bool = False,
+    extra_provenance: Mapping[str, Any] | None = None,
+) -> None:
+    """``ablation.csv``, ``ablation_sweep.csv``, ``ablation.md``, ``ablation.png``,
+    ``provenance.json``: one folder, replaced in one rename.
+
+    Parameters
+    ----------
+    out : Path
+        The folder.
+    rows, runs, sweep
+        From :func:`run_ablation`.
+    grid : SweepGrid or None
+        The sweep.
+    force : bool
+        Replace a folder that is not a codesign output.
+    extra_provenance : mapping, optional
+        Added to ``provenance.json``.
+
+    Returns
+    -------
+    None
+    """
+    from codesign.results import atomic_dir, provenance, write_json
+
+    with atomic_dir(out, force=force) as tmp:
+        (tmp / "ablation.csv").write_text(ablation_csv(rows), encoding="utf-8", newline="\n")
+        if sweep:
+            (tmp / "ablation_sweep.csv").write_text(sweep_csv(sweep), encoding="utf-8", newline="\n")
+        (tmp / "ablation.md").write_text("# Ablation of IMSMC\n\n" + ablation_md(rows, grid), encoding="utf-8")
+        plot_ablation(runs, sweep, tmp / "ablation.png")
+        grid_d = None if grid is None else {**grid.__dict__, "overrides": list(grid.overrides)}
+        write_json(
+            tmp / "provenance.json",
+            provenance(
+                grid.seed if grid else None,
+                {
+                    "variants": [
+                        {"name": v.name, "controller": v.controller, "set": dict(v.sets), "note": v.note}
+                        for v in _present(runs)
+                    ],
+                    "grid": grid_d,
+                    **(extra_provenance or {}),
+                },
+            ),
+        )
