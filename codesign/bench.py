@@ -33,6 +33,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from codesign.tables import md_cell
+
 __all__ = ["Timing", "BenchReport", "time_calls", "flop_count", "run_bench", "format_table"]
 
 PY_SOLVERS = ("ipopt", "sqpmethod", "gauss-newton", "lm")
@@ -354,8 +356,7 @@ def format_table(report: BenchReport) -> str:
     head = "| case | solver | status | median µs | p95 µs | max µs | iterations | × vs IPOPT | note |"
     lines = [head, "|---|---|---|---|---|---|---|---|---|"]
     for r in report.rows:
-        it = "-" if r["iterations"] is None else f"{r['iterations']:.3g}"
-        ratio = "-" if r["ratio_to_ipopt"] is None else f"{r['ratio_to_ipopt']:.1f}"
+        it, ratio = md_cell(r["iterations"], "{:.3g}", "-"), md_cell(r["ratio_to_ipopt"], "{:.1f}", "-")
         lines.append(
             f"| {r['group']} | {r['name']} | {r['status']} | {r['median_us']:.2f} | "
             f"{r['p95_us']:.2f} | {r['max_us']:.2f} | {it} | {ratio} | {r['note']} |"
