@@ -7,18 +7,17 @@ import numpy as np
 import pytest
 from conftest import PAPER_X0, paper_plant, random_plant
 
-from codesign.ablation import (
-    VARIANTS,
-    SweepGrid,
-    ablation_csv,
-    run_ablation,
-    steady_chattering,
-    variant_overrides,
-    write_ablation,
-)
 from codesign.cli import main as cli_main
 from codesign.controllers import make_controller
 from codesign.controllers.robust import deadbeat_mu0
+from codesign.paper.ablation import (
+    VARIANTS,
+    SweepGrid,
+    run_ablation,
+    steady_chattering,
+    variant_overrides,
+)
+from codesign.paper.ablation_report import ablation_csv, write_ablation
 from codesign.problem import build_problem
 from codesign.reaching import sgn
 from codesign.runner import run_controller

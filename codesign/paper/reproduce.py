@@ -8,8 +8,6 @@ studies with the methods each figure shows and writes, into one output folder:
 
 from __future__ import annotations
 
-import csv
-import io
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -20,14 +18,17 @@ from codesign.figures import plot_panels
 from codesign.results import atomic_dir, provenance, write_json, write_run
 from codesign.runner import ControllerRun, run_study
 from codesign.study import Study, load_study
+from codesign.tables import csv_text, md_cell
 
 __all__ = ["FigureSpec", "FIGURES", "DEFAULT_OUT", "run_figures", "summary_rows", "reproduce"]
 
-DEFAULT_OUT = Path(__file__).resolve().parent.parent / "paper_figures" / "output"
+DEFAULT_OUT = Path(__file__).resolve().parents[2] / "paper_figures" / "output"
 
 
 @dataclass(frozen=True)
 class FigureSpec:
+    """One figure of Section IV: its study, the methods it shows, its panels and title."""
+
     name: str
     study: str
     controllers: tuple[str, ...]
@@ -61,37 +62,73 @@ def _row(study: str, name: str, run: ControllerRun) -> dict[str, Any]:
 
 
 def summary_rows(results: Mapping[str, Mapping[str, ControllerRun]]) -> list[dict[str, Any]]:
+    """The summary table rows.
+
+    Parameters
+    ----------
+    results : mapping
+        ``{study: {controller: ControllerRun}}``.
+
+    Returns
+    -------
+    list of dict
+        One row per study × controller (:data:`SUMMARY_FIELDS`).
+    """
     return [_row(study, name, run) for study, runs in results.items() for name, run in runs.items()]
 
 
-def _fmt(v: Any) -> str:
-    if v is None:
-        return "—"
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    return str(v)
-
-
 def summary_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The summary as Markdown.
+
+    Parameters
+    ----------
+    rows : sequence of mappings
+        From :func:`summary_rows`.
+
+    Returns
+    -------
+    str
+        ``summary.md``'s text.
+    """
     head = ["study", "controller", *SUMMARY_FIELDS]
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    out += ["| " + " | ".join(_fmt(r.get(h)) for h in head) + " |" for r in rows]
+    out += ["| " + " | ".join(md_cell(r.get(h), "{:.4g}") for h in head) + " |" for r in rows]
     return "\n".join(out) + "\n"
 
 
 def summary_csv(rows: Sequence[Mapping[str, Any]]) -> str:
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=["study", "controller", *SUMMARY_FIELDS], lineterminator="\n")
-    w.writeheader()
-    for r in rows:
-        w.writerow({k: ("" if v is None else repr(v) if isinstance(v, float) else v) for k, v in r.items()})
-    return buf.getvalue()
+    """The summary as deterministic CSV.
+
+    Parameters
+    ----------
+    rows : sequence of mappings
+        From :func:`summary_rows`.
+
+    Returns
+    -------
+    str
+        ``summary.csv``'s text.
+    """
+    return csv_text(rows, ["study", "controller", *SUMMARY_FIELDS])
 
 
 def run_figures(
     names: Sequence[str], progress: Callable[[str], None] | None = None
 ) -> tuple[dict[str, Study], dict[str, dict[str, ControllerRun]]]:
-    """Run each figure's study with its methods (each study once, with the union of methods)."""
+    """Run each figure's study with its methods (each study once, with the union of methods).
+
+    Parameters
+    ----------
+    names : sequence of str
+        Figure names (keys of :data:`FIGURES`).
+    progress : callable, optional
+        Receives one line per run.
+
+    Returns
+    -------
+    (dict, dict)
+        ``{study: Study}`` and ``{study: {controller: ControllerRun}}``.
+    """
     wanted: dict[str, list[str]] = {}
     for n in names:
         spec = FIGURES[n]
@@ -115,7 +152,26 @@ def reproduce(
     force: bool = False,
     extra: Callable[[Path, dict[str, Study], dict[str, dict[str, ControllerRun]]], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Run, plot and write everything; ``extra`` may add files (e.g. the claims ledger)."""
+    """Run, plot and write everything; ``extra`` may add files (e.g. the claims ledger).
+
+    Parameters
+    ----------
+    out : Path
+        The output folder.
+    names : sequence of str
+        Figure names.
+    progress : callable, optional
+        Receives progress lines.
+    force : bool
+        Replace a folder that is not a codesign output.
+    extra : callable, optional
+        ``extra(folder, studies, results)`` writes more files.
+
+    Returns
+    -------
+    list of dict
+        The summary rows.
+    """
     t0 = time.perf_counter()
     studies, results = run_figures(names, progress)
     rows = summary_rows(results)

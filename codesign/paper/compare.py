@@ -1,0 +1,455 @@
+"""The formulations study: ``codesign run formulations-compare`` (a study with a ``[compare]`` table).
+
+A compare study names the axes of a grid instead of a plant::
+
+    name = "formulations-compare"
+    [compare]
+    studies = ["example1-case1", "example1-case2"]   # the cases (built-in studies or TOML paths)
+    formulations = "all"                              # or a list; "all" = every registered one
+    solvers = ["gauss-newton", "lm", "ipopt", "sqpmethod"]
+    inits = ["zero", "warm"]
+    workers = 2                                        # local processes (1 = in this process)
+    [compare.formulation_params.bounded-g]             # per-formulation parameters (optional)
+    bound = 1.0
+
+Every formulation × solver × init × case runs ``imsmc`` once; a solver that refuses a
+formulation (:class:`codesign.errors.SolverError`) is left out and listed. ``--set compare.KEY=V``
+changes an axis; any other ``--set`` is applied to every case (``--set steps=100``).
+
+Output folder: ``compare.csv`` (deterministic: no timings), ``compare.timing.csv`` (median
+per-step solver time), ``compare.md`` (the table, timing included), ``compare-summary.md``
+(outcome per formulation × case × solver, one table per init), ``compare.png``,
+``study.toml``, ``provenance.json``; written atomically.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from codesign.errors import ConfigError, SolverError
+from codesign.study import parse_override
+from codesign.tables import csv_text, md_cell
+
+__all__ = [
+    "COLUMNS", "grid_cells", "grid_rows", "run_cell", "compare_rows", "markdown", "pivot_markdown", "run_compare",
+]
+
+#: compare.csv columns (deterministic); ``median_solve_us`` goes to compare.timing.csv
+COLUMNS = (
+    "case", "formulation", "solver", "init", "handling", "status", "settling_step", "iae",
+    "chattering", "max_abs_u", "max_G_norm", "fallback_steps", "ill_posed_steps", "unattained_steps",
+)
+TIMING_COLUMNS = ("case", "formulation", "solver", "init", "median_solve_us")
+KEYS = {"studies", "formulations", "solvers", "inits", "workers", "formulation_params"}
+Progress = Callable[[str], None] | None
+
+
+def _axes(table: Mapping[str, Any]) -> dict[str, Any]:
+    from codesign.formulation import available_formulations
+
+    for key in table:
+        if key not in KEYS:
+            raise ConfigError(f"compare.{key}", f"unknown key (known: {', '.join(sorted(KEYS))})")
+    out: dict[str, Any] = {}
+    for key, default in (
+        ("studies", ["example1-case1", "example1-case2"]),
+        ("solvers", ["gauss-newton", "lm", "ipopt", "sqpmethod"]),
+        ("inits", ["zero", "warm"]),
+        ("formulations", "all"),
+    ):
+        v = table.get(key, default)
+        if key == "formulations" and v == "all":
+            v = sorted(available_formulations())
+        if isinstance(v, str):
+            v = [t.strip() for t in v.split(",") if t.strip()]
+        if not isinstance(v, list) or not v or not all(isinstance(t, str) for t in v):
+            raise ConfigError(f"compare.{key}", f"expected a non-empty list of names, got {v!r}")
+        out[key] = v
+    workers = table.get("workers", 2)
+    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
+        raise ConfigError("compare.workers", f"expected an integer >= 1, got {workers!r}")
+    out["workers"] = workers
+    fp = table.get("formulation_params", {})
+    if not isinstance(fp, Mapping):
+        raise ConfigError("compare.formulation_params", "expected a table of tables")
+    out["formulation_params"] = {k: dict(v) for k, v in fp.items()}
+    return out
+
+
+def grid_cells(
+    cases: Sequence[str],
+    formulations: Sequence[str | None],
+    solvers: Sequence[str],
+    inits: Sequence[str],
+    case_overrides: Sequence[str] = (),
+    formulation_params: Mapping[str, Mapping[str, Any]] | None = None,
+    robust: bool = False,
+) -> list[dict[str, Any]]:
+    """The grid, in axis order: per case, the robust law first (if ``robust``), then ``imsmc``
+    for every formulation × solver × init (formulation ``None``: the study's own).
+
+    Parameters
+    ----------
+    cases : sequence of str
+        Built-in studies or TOML paths.
+    formulations, solvers, inits : sequences of str
+        The ``imsmc`` axes.
+    case_overrides : sequence of str
+        ``--set`` strings applied to every cell.
+    formulation_params : mapping, optional
+        Per-formulation ``imsmc.formulation_params``.
+    robust : bool
+        Add one robust-law cell per case.
+
+    Returns
+    -------
+    list of dict
+        One JSON-like cell per run (``case, controller, formulation, solver, init, sets``).
+    """
+    fparams = formulation_params or {}
+    cells = []
+    for case in cases:
+        base = {"case": case, "case_sets": list(case_overrides)}
+        if robust:
+            cells.append({**base, "controller": "robust", "formulation": None, "solver": None, "init": None,
+                          "sets": []})
+        for f in formulations:
+            for s in solvers:
+                for i in inits:
+                    sets = [] if f is None else [f'imsmc.formulation="{f}"']
+                    sets += [f'imsmc.solver="{s}"', f'imsmc.init="{i}"']
+                    sets += [f"imsmc.formulation_params.{k}={json.dumps(v)}" for k, v in fparams.get(f, {}).items()]
+                    cells.append({**base, "controller": "imsmc", "formulation": f, "solver": s, "init": i,
+                                  "sets": sets})
+    return cells
+
+
+def run_cell(cell: Mapping[str, Any]) -> dict[str, Any]:
+    """One run of a grid cell; never raises (a crash is a row with status ``failed: …``, a
+    solver's refusal a row with ``refused``).
+
+    Parameters
+    ----------
+    cell : mapping
+        One item of :func:`grid_cells`.
+
+    Returns
+    -------
+    dict
+        The row: the cell's axes and the run's numbers.
+    """
+    from codesign.paper.ablation import law_extent
+    from codesign.runner import run_controller
+    from codesign.study import load_study
+
+    row: dict[str, Any] = {k: cell[k] for k in ("case", "controller", "formulation", "solver", "init")}
+    try:
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore")  # case 2's Δ = 2 lies outside ΔᵀΔ ≤ I on purpose
+            study = load_study(cell["case"], [*cell["case_sets"], *cell["sets"]], warn=False)
+            run = run_controller(study, cell["controller"])
+    except SolverError as exc:
+        return {**row, "refused": str(exc)}
+    except Exception as exc:  # noqa: BLE001 - one failing cell is a row, not a lost study
+        return _failed(row, f"{type(exc).__name__}: {str(exc).splitlines()[0][:120]}")
+    m, tr = run.metrics, run.trajectory
+    handling = sorted(
+        {f"{need}:{how}" for h in run.params.get("solver_handling", {}).values() for need, how in h.items()
+         if how != "native"}
+    )
+    solve_us = np.asarray(tr.extra.get("solve_us", []), dtype=float)
+    return {
+        **row,
+        "handling": ";".join(handling) or "native",
+        "status": "ok" if m["status"] == "ok" else f"diverged at k={m['stop_step']}",
+        "run_status": m["status"],
+        "stop_step": m["stop_step"],
+        "settling_step": m["settling_step"],
+        "iae": m["iae"],
+        "chattering": m["chattering"],
+        "max_abs_u": m["max_abs_u"],
+        "max_G_norm": m.get("max_G_norm"),
+        "max_abs_G": m["max_abs_G"] if "max_abs_G" in m else law_extent(run)[0],
+        "max_abs_G_tried": m.get("max_abs_G_tried"),
+        "fallback_steps": m.get("fallback_steps"),
+        "ill_posed_steps": m.get("ill_posed_steps"),
+        "unattained_steps": m.get("unattained_steps"),
+        "median_solve_us": float(np.median(solve_us)) if solve_us.size else math.nan,
+    }
+
+
+def _failed(row: Mapping[str, Any], error: str) -> dict[str, Any]:
+    return {**row, "status": f"failed: {error}", "run_status": "failed"}
+
+
+def run_cells_chunk(
+    base: Mapping[str, Any], items: Sequence[tuple[str, dict[str, Any]]], engine: str, keep_trajectory: bool
+) -> list[dict[str, Any]]:
+    """The worker task (:class:`codesign.sweep.executors.ProcessExecutor`'s ``task``).
+
+    Parameters
+    ----------
+    base : mapping
+        Unused (the executor's protocol).
+    items : sequence of (str, dict)
+        ``(index, cell)`` pairs.
+    engine : str
+        Unused.
+    keep_trajectory : bool
+        Unused.
+
+    Returns
+    -------
+    list of dict
+        ``{config_hash, row}`` per item.
+    """
+    return [{"config_hash": h, "row": run_cell(cell)} for h, cell in items]
+
+
+def grid_rows(
+    cells: Sequence[Mapping[str, Any]], workers: int = 1, progress: Progress = None
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """``(rows, refused)`` of the cells, in cell order.
+
+    Each case's study is loaded once first (a bad name or override fails before any run);
+    ``workers > 1`` runs through :class:`codesign.sweep.executors.ProcessExecutor`
+    (forkserver workers; a run whose worker dies is a ``failed`` row).
+
+    Parameters
+    ----------
+    cells : sequence of mappings
+        From :func:`grid_cells`.
+    workers : int
+        Local worker processes (1: in this process).
+    progress : callable, optional
+        Receives one line per run (in this process) or per grid.
+
+    Returns
+    -------
+    (list of dict, list of dict)
+        The rows and the refused cells.
+    """
+    from codesign.study import load_study
+    from codesign.sweep import auto_chunk_size, chunked
+    from codesign.sweep.executors import ProcessExecutor
+
+    for case, sets in dict.fromkeys((c["case"], tuple(c["case_sets"])) for c in cells):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            load_study(case, list(sets), warn=False)
+    items = [(str(i), dict(c)) for i, c in enumerate(cells)]
+    results: list[dict[str, Any]] = []
+    if progress:
+        progress(f"[grid] {len(cells)} runs on {workers} worker(s) …")
+    if workers == 1:
+        for h, cell in items:
+            if progress:
+                axes = [f"{k}={cell[k]}" for k in ("formulation", "solver", "init") if cell[k] is not None]
+                progress(" ".join([f"[{cell['case']}]", cell["controller"], *axes, "…"]))
+            results.extend(run_cells_chunk({}, [(h, cell)], "python", False))
+    else:
+        executor = ProcessExecutor(workers, task=run_cells_chunk)
+        for chunk in executor.run({}, chunked(items, auto_chunk_size(len(items), workers)), "python", False):
+            results.extend(chunk)
+    results.sort(key=lambda r: int(r["config_hash"]))
+    rows = []
+    for r in results:
+        rows.append(r.get("row") or _failed({k: r["config"][k] for k in ("case", "controller", "formulation",
+                                                                            "solver", "init")}, r["error"]))
+    return [r for r in rows if "refused" not in r], [r for r in rows if "refused" in r]
+
+
+def compare_rows(
+    table: Mapping[str, Any], case_overrides: Sequence[str] = (), progress: Progress = None
+) -> tuple[list[dict], list[dict]]:
+    """``(rows, refused)`` for the grid of a ``[compare]`` table, in axis order.
+
+    Parameters
+    ----------
+    table : mapping
+        The ``[compare]`` table.
+    case_overrides : sequence of str
+        ``--set`` strings for every case.
+    progress : callable, optional
+        Receives progress lines.
+
+    Returns
+    -------
+    (list of dict, list of dict)
+        Rows and refused cells.
+    """
+    ax = _axes(table)
+    cells = grid_cells(ax["studies"], ax["formulations"], ax["solvers"], ax["inits"], case_overrides,
+                       ax["formulation_params"])
+    return grid_rows(cells, ax["workers"], progress)
+
+
+def markdown(rows: Sequence[Mapping[str, Any]], refused: Sequence[Mapping[str, Any]] = ()) -> str:
+    """The grid as one Markdown table (timing included).
+
+    Parameters
+    ----------
+    rows : sequence of mappings
+        Grid rows.
+    refused : sequence of mappings
+        Refused cells, listed below the table.
+
+    Returns
+    -------
+    str
+        ``compare.md``'s text.
+    """
+    head = ["case", "formulation", "solver", "init", "settling", "IAE", "chattering", "max abs u",
+            "max norm G", "failures", "ill-posed", "status", "median solve us", "handling"]
+    keys = ["case", "formulation", "solver", "init", "settling_step", "iae", "chattering", "max_abs_u",
+            "max_G_norm", "fallback_steps", "ill_posed_steps", "status", "median_solve_us", "handling"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
+    for r in rows:
+        cells = [md_cell(r.get(k), "{:.2g}" if k == "median_solve_us" else "{:.3g}", "never") for k in keys]
+        lines.append("| " + " | ".join(c.replace("|", "/") for c in cells) + " |")
+    for r in refused:
+        lines.append(f"\nRefused: {r['case']} {r['formulation']} × {r['solver']}: {r['refused']}")
+    return "\n".join(lines) + "\n"
+
+
+def _cell(r: Mapping[str, Any]) -> str:
+    if r["status"] != "ok":
+        return r["status"].replace("diverged at k=", "div@")
+    settle = "never" if r.get("settling_step") is None else f"k={r['settling_step']}"
+    return f"{settle}, ‖G‖≤{md_cell(r.get('max_G_norm'), '{:.2g}', 'never')}"
+
+
+def pivot_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+    """One table per init policy: formulation × (case, solver), each cell the outcome
+    (settling step and max ‖G‖, or the divergence step): the README's summary.
+
+    Parameters
+    ----------
+    rows : sequence of mappings
+        Grid rows.
+
+    Returns
+    -------
+    str
+        ``compare-summary.md``'s text.
+    """
+    cases = list(dict.fromkeys(r["case"] for r in rows))
+    solvers = list(dict.fromkeys(r["solver"] for r in rows))
+    out = []
+    for init in dict.fromkeys(r["init"] for r in rows):
+        cells = {(r["formulation"], r["case"], r["solver"]): _cell(r) for r in rows if r["init"] == init}
+        cols = [(c, s) for c in cases for s in solvers]
+        out.append(f"**init = {init}** (cell: settling step and max ‖G(k+1)‖_F, or div@k)\n")
+        out.append("| formulation | " + " | ".join(f"{c.replace('example1-', '')} {s}" for c, s in cols) + " |")
+        out.append("|---" * (len(cols) + 1) + "|")
+        for f in dict.fromkeys(r["formulation"] for r in rows):
+            out.append(f"| {f} | " + " | ".join(cells.get((f, c, s), "refused") for c, s in cols) + " |")
+        out.append("")
+    return "\n".join(out)
+
+
+def figure(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
+    """Per case: log10 max ‖G‖ as a heat map (formulation × solver/init), settling step or
+    'div' written in each cell.
+
+    Parameters
+    ----------
+    rows : sequence of mappings
+        Grid rows.
+    path : Path
+        The image file.
+
+    Returns
+    -------
+    None
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cases = list(dict.fromkeys(r["case"] for r in rows))
+    forms = list(dict.fromkeys(r["formulation"] for r in rows))
+    cols = list(dict.fromkeys((r["solver"], r["init"]) for r in rows))
+    fig, axes = plt.subplots(1, len(cases), figsize=(1.1 * len(cols) * len(cases) + 2, 0.5 * len(forms) + 2),
+                             squeeze=False)
+    for ax, case in zip(axes[0], cases, strict=True):
+        Z = np.full((len(forms), len(cols)), np.nan)
+        for r in rows:
+            if r["case"] != case or "max_G_norm" not in r:
+                continue
+            i, j = forms.index(r["formulation"]), cols.index((r["solver"], r["init"]))
+            Z[i, j] = math.log10(max(r["max_G_norm"], 1e-3))
+            txt = "div" if r["status"] != "ok" else md_cell(r["settling_step"], none="never")
+            ax.text(j, i, txt, ha="center", va="center", fontsize=7)
+        im = ax.imshow(Z, cmap="viridis", vmin=-1, vmax=5, aspect="auto")
+        ax.set_xticks(range(len(cols)), [f"{s}\n{i}" for s, i in cols], fontsize=7)
+        ax.set_yticks(range(len(forms)), forms, fontsize=8)
+        ax.set_title(f"{case}: log10 max ||G||, text = settling step", fontsize=9)
+    fig.colorbar(im, ax=axes[0].tolist(), shrink=0.8)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def run_compare(data: Mapping[str, Any], overrides: Sequence[str], out: Path | None, force: bool,
+                no_plot: bool, progress: Progress = None) -> Path:
+    """``codesign run`` for a study with a ``[compare]`` table: run the grid, write the folder.
+
+    Parameters
+    ----------
+    data : mapping
+        The study table (with ``[compare]``).
+    overrides : sequence of str
+        ``--set`` strings: ``compare.KEY=V`` changes an axis, any other applies to every case.
+    out : Path or None
+        Output folder (default ``runs/<name>``).
+    force : bool
+        Replace an existing folder that is not a codesign output.
+    no_plot : bool
+        Skip ``compare.png``.
+    progress : callable, optional
+        Receives progress lines.
+
+    Returns
+    -------
+    Path
+        The folder written.
+    """
+    import tomli_w
+
+    from codesign.results import atomic_dir, provenance, write_json, write_text_atomic
+
+    data = copy.deepcopy(dict(data))
+    case_sets = []
+    for text in overrides:
+        path, value = parse_override(text)
+        if path[0] == "compare" and len(path) > 1:
+            node = data["compare"]
+            for part in path[1:-1]:
+                node = node.setdefault(part, {})
+            node[path[-1]] = value
+        else:
+            case_sets.append(text)
+    rows, refused = compare_rows(data["compare"], case_sets, progress)
+    name = str(data.get("name", "compare"))
+    target = out or Path("runs") / name
+    with atomic_dir(target, force=force) as tmp:
+        write_text_atomic(tmp / "compare.csv", csv_text(rows, COLUMNS))
+        write_text_atomic(tmp / "compare.timing.csv", csv_text(rows, TIMING_COLUMNS))
+        write_text_atomic(tmp / "compare.md", markdown(rows, refused))
+        write_text_atomic(tmp / "compare-summary.md", pivot_markdown(rows))
+        write_text_atomic(tmp / "study.toml", tomli_w.dumps({**data, "case_overrides": case_sets}))
+        write_json(tmp / "provenance.json", provenance(extra={"runs": len(rows), "refused": len(refused)}))
+        if not no_plot:
+            figure(rows, tmp / "compare.png")
+    if progress:
+        progress(f"wrote {target} ({len(rows)} runs, {len(refused)} refused)")
+    return target
