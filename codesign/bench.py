@@ -13,8 +13,8 @@ The cases (Example 1, case 1; zero start as in the paper):
   compiler exists), each from Python on numpy data;
 - ``loop``: the 200-step closed loop, Python controller + simulator per solver, and the
   compiled loop (one call);
-- ``mc``: batched compiled Monte Carlo through :func:`codesign.compiled.run_batch` (the sweep
-  engine, metrics included), runs/s;
+- ``mc``: batched compiled Monte Carlo through
+  :func:`codesign.sweep.compiled_engine.run_batch` (the sweep engine, metrics included), runs/s;
 - ``scaling``: per-step Gauss-Newton (Python and compiled) against N and against nx (random
   controllable plants, nu = 1).
 
@@ -214,8 +214,8 @@ def bench_loop(study: Any, repeat: int, iters: int) -> list[Timing]:
 
 def bench_mc(study: Any, runs: int) -> Timing:
     """``runs`` Example 1 Monte Carlo runs (Δ with ‖Δ‖ ∈ [0, 2], x(0) in the study's box)
-    through :func:`codesign.compiled.run_batch`, including metrics; one timed call."""
-    from codesign.compiled import run_batch
+    through :func:`codesign.sweep.compiled_engine.run_batch`, including metrics; one timed call."""
+    from codesign.sweep.compiled_engine import run_batch
     from codesign.sweep.grid import SweepSpec, expand
 
     side = int(np.ceil(np.sqrt(runs)))

@@ -33,21 +33,19 @@ compiler (``$CC`` or ``cc``/``gcc``, ``-O2 -shared -fPIC``) into ``$CODESIGN_CAC
 without a compiler it returns the Function unchanged (CasADi's virtual machine). Nothing is
 downloaded.
 
-Sweeps: :func:`run_batch` is the ``--engine compiled`` contract of :mod:`codesign.sweep`.
+Sweeps: :func:`codesign.sweep.compiled_engine.run_batch` is the ``--engine compiled`` contract
+of :mod:`codesign.sweep`, built on this module (the import runs sweep → compiled only).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
-import json
 import math
 import os
 import shutil
 import subprocess
 import tempfile
 import warnings
-from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -58,9 +56,7 @@ import numpy as np
 
 from codesign.controllers.imsmc import ImsmcConfig
 from codesign.errors import CodesignError
-from codesign.metrics import compute_metrics
-from codesign.params import parse_params
-from codesign.plant import DisturbanceWindow, NominalModel, Plant, as_matrix
+from codesign.plant import NominalModel, Plant
 from codesign.problem import FastFunction, SubProblem, build_problem
 from codesign.simulate import DIVERGENCE_THRESHOLD
 from codesign.solvers import make_solver, merge_options, solver_plugin
@@ -76,7 +72,6 @@ __all__ = [
     "c_compiler",
     "cache_dir",
     "disturbance_sequence",
-    "run_batch",
 ]
 
 #: iterations per sub-solve when the config asks for an adaptive solver (fixed_iters = 0).
@@ -506,116 +501,3 @@ def disturbance_sequence(plant: Plant, steps: int) -> np.ndarray:
         if w.start < steps:
             f[:, w.start : min(w.stop, steps - 1) + 1] += np.asarray(w.value)[:, None]
     return f
-
-
-# --- the sweep engine ---------------------------------------------------------------------
-
-_CACHE: dict[str, CompiledImsmc] = {}  # per process: one compiled law per structural key
-
-
-def _structure_key(table: Mapping[str, Any]) -> str:
-    """What decides the compiled Function: the run table without Δ, x(0), disturbance."""
-    rest = {k: v for k, v in table.items() if k not in ("delta", "x0", "disturbance")}
-    return hashlib.sha256(json.dumps(rest, sort_keys=True, default=str).encode()).hexdigest()
-
-
-def _python_result(base: Mapping[str, Any], config: Mapping[str, Any]) -> dict[str, Any]:
-    from codesign.sweep.executors import run_one
-
-    r = run_one(base, ("", dict(config)))
-    return {"status": r["status"], "metrics": r["metrics"], "error": r["error"], "engine": "python"}
-
-
-def _variant(study: Any, table: Mapping[str, Any]) -> tuple[Plant, np.ndarray]:
-    """The plant and x(0) of a run that differs from ``study`` only in Δ, x(0) and the
-    disturbance (what :func:`_structure_key` leaves out), without rebuilding the study."""
-    plant = study.plant
-    delta = as_matrix(table.get("delta", 0.0), "delta", plant.delta.shape)
-    x0 = as_matrix(table["x0"], "x0", (plant.nx, 1)).ravel()
-    windows = tuple(
-        DisturbanceWindow(int(w["start"]), int(w["stop"]),
-                          tuple(float(v) for v in np.ravel(w["value"])))
-        for w in table.get("disturbance", [])
-    )
-    return dataclasses.replace(plant, delta=delta, disturbance=windows), x0
-
-
-def _failed(exc: BaseException) -> dict[str, Any]:
-    lines = str(exc).strip().splitlines()
-    return {"status": "failed", "metrics": None,
-            "error": f"{type(exc).__name__}: {lines[0] if lines else ''}"[:500]}
-
-
-def run_batch(base: dict[str, Any], configs: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """The ``--engine compiled`` contract (:func:`codesign.sweep.executors.run_chunk`): one
-    dict per config, in order, with ``status`` (ok | diverged | failed), ``metrics`` (the keys
-    of :func:`codesign.metrics.compute_metrics` plus the IMSMC summary counters), ``error``
-    and ``engine``. Configs of ``imsmc`` with ``gauss-newton`` or ``lm`` run compiled, grouped
-    by everything but Δ, x(0) and the disturbance (one study build and one compiled Function
-    per group, cached in the process); any other config (another controller, IPOPT, SQP) runs
-    on the Python engine, one by one (``"engine": "python"``)."""
-    from codesign.study import build_study
-    from codesign.sweep.grid import run_table
-
-    results: list[dict[str, Any] | None] = [None] * len(configs)
-    groups: dict[str, list[tuple[int, dict[str, Any]]]] = {}
-    for i, cfg in enumerate(configs):
-        try:
-            table = run_table(base, cfg)
-            groups.setdefault(_structure_key(table), []).append((i, table))
-        except Exception as exc:  # a config that cannot be built is a failed row, not a lost batch
-            results[i] = _failed(exc)
-    for key, members in groups.items():
-        try:
-            with warnings.catch_warnings(), np.errstate(all="ignore"):
-                warnings.simplefilter("ignore")
-                study = build_study(members[0][1], warn=False)
-                params = parse_params(
-                    ImsmcConfig, study.controller_params.get("imsmc"), prefix="imsmc"
-                )
-                if study.controllers[0] != "imsmc" or params.solver not in COMPILED_SOLVERS:
-                    for i, _ in members:
-                        results[i] = _python_result(base, configs[i])
-                    continue
-                if key not in _CACHE:
-                    _CACHE[key] = CompiledImsmc(study.plant.nominal(), params, study.steps)
-            law = _CACHE[key]
-        except Exception as exc:
-            for i, _ in members:
-                results[i] = _failed(exc)
-            continue
-        runs_in: list[tuple[int, Plant, np.ndarray]] = []
-        for i, table in members:
-            try:
-                runs_in.append((i, *_variant(study, table)))
-            except Exception as exc:
-                results[i] = _failed(exc)
-        try:
-            with np.errstate(all="ignore"):
-                runs = law.run_many(
-                    np.array([x0 for _, _, x0 in runs_in]).reshape(-1, law.layout.nx),
-                    np.array([pl.A_true.ravel(order="F") for _, pl, _ in runs_in]),
-                    np.array([disturbance_sequence(pl, law.steps) for _, pl, _ in runs_in]),
-                    divergence=study.divergence,
-                )
-        except Exception as exc:
-            for i, _, _ in runs_in:
-                results[i] = _failed(exc)
-            continue
-        for (i, plant, _), run in zip(runs_in, runs, strict=True):
-            metrics = compute_metrics(run.x, run.u, run.s, plant.disturbance, study.metrics,
-                                      run.status, run.stop_step)
-            metrics.update(law.summary(run))
-            results[i] = {"status": run.status, "metrics": metrics, "error": None,
-                          "engine": "compiled"}
-    return [r if r is not None else _failed(RuntimeError("not run")) for r in results]
-
-
-def configs_for(base: Mapping[str, Any], deltas: Sequence[float], x0s: Sequence[Sequence[float]],
-                controller: str = "imsmc") -> list[dict[str, Any]]:
-    """Run configs (the sweep's shape) for every Δ × x(0), e.g. for a Monte Carlo benchmark."""
-    return [
-        {"study": base.get("name", "study"), "base": "", "controller": controller,
-         "delta": float(d), "x0": [float(v) for v in x0], "disturbance_scale": 1.0, "set": {}}
-        for d in deltas for x0 in x0s
-    ]

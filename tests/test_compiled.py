@@ -15,6 +15,7 @@ from codesign.controllers.imsmc import ImsmcConfig
 from codesign.errors import CodesignError
 from codesign.params import parse_params
 from codesign.simulate import simulate
+from codesign.sweep.compiled_engine import run_batch
 from codesign.sweep.executors import run_chunk, run_one
 from codesign.sweep.grid import SweepSpec, config_hash, expand
 
@@ -191,7 +192,7 @@ def test_run_batch_matches_python_engine(monkeypatch) -> None:  # noqa: ANN001
     monkeypatch.setattr(cm, "compile_function", lambda f, codegen=None: f)  # VM: no compile in CI
     base, configs = expand(_spec(controllers=("imsmc", "robust"), delta_grid=(0.0, 2.0, 2),
                                  vary=(("imsmc.solver_options.fixed_iters", (3,)),)))
-    out = cm.run_batch(base, configs)
+    out = run_batch(base, configs, python=lambda c: run_one(base, (config_hash(c), c)))
     assert len(out) == len(configs) == 4
     for cfg, res in zip(configs, out, strict=True):
         ref = run_one(base, (config_hash(cfg), cfg))
@@ -210,5 +211,5 @@ def test_run_batch_bad_config_is_a_failed_row(monkeypatch) -> None:  # noqa: ANN
     monkeypatch.setattr(cm, "compile_function", lambda f, codegen=None: f)
     base, configs = expand(_spec(controllers=("imsmc",)))
     bad = {**configs[0], "delta": [[1.0, 2.0]]}  # wrong Δ shape
-    out = cm.run_batch(base, [configs[0], bad])
+    out = run_batch(base, [configs[0], bad])
     assert out[0]["status"] == "ok" and out[1]["status"] == "failed" and "delta" in out[1]["error"]

@@ -287,26 +287,26 @@ def test_processes_match_serial_and_a_killed_worker_blames_one_run(tmp_path: Pat
 
 def test_compiled_engine_contract(monkeypatch) -> None:  # noqa: ANN001
     if (
-        "codesign.compiled" not in sys.modules
-        and ex.importlib.util.find_spec("codesign.compiled") is None
+        "codesign.sweep.compiled_engine" not in sys.modules
+        and ex.importlib.util.find_spec("codesign.sweep.compiled_engine") is None
     ):
         with pytest.raises(CodesignError, match="the compiled engine is not available"):
             ex.check_engine("compiled")
-    fake = types.ModuleType("codesign.compiled")
-    fake.__spec__ = ModuleSpec("codesign.compiled", None)
-    fake.run_batch = lambda base, configs: [
+    fake = types.ModuleType("codesign.sweep.compiled_engine")
+    fake.__spec__ = ModuleSpec("codesign.sweep.compiled_engine", None)
+    fake.run_batch = lambda base, configs, python=None: [
         {
             "status": "diverged" if c["delta"] > 10 else "ok",
             "metrics": {"settling_step": 3, "iae": float("inf")},
         }
         for c in configs
     ]
-    monkeypatch.setitem(sys.modules, "codesign.compiled", fake)
+    monkeypatch.setitem(sys.modules, "codesign.sweep.compiled_engine", fake)
     base, configs = expand(spec(delta_grid=(0.0, 20.0, 2)))
     out = ex.run_chunk(base, [(config_hash(c), c) for c in configs], engine="compiled")
     assert [r["status"] for r in out] == ["ok", "diverged"]
     assert out[0]["metrics"] == {"settling_step": 3, "iae": None} and out[0]["engine"] == "compiled"
-    fake.run_batch = lambda base, configs: []
+    fake.run_batch = lambda base, configs, python=None: []
     assert [
         r["status"] for r in ex.run_chunk(base, [(config_hash(configs[0]), configs[0])], "compiled")
     ] == ["failed"]

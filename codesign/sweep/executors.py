@@ -12,7 +12,7 @@ Workers only compute; the parent alone writes the store.
 
 Engines: ``python`` builds each run with :func:`codesign.study.build_study` and
 :func:`codesign.runner.run_controller`; ``compiled`` hands a whole chunk to
-``codesign.compiled.run_batch(base, configs)`` (see :func:`run_chunk` for its contract).
+``codesign.sweep.compiled_engine.run_batch(base, configs)`` (see :func:`run_chunk`).
 """
 
 from __future__ import annotations
@@ -140,9 +140,10 @@ def check_engine(engine: str) -> None:
     """Fail before any run when the engine cannot be used."""
     if engine not in ENGINES:
         raise CodesignError(f"--engine: expected one of {', '.join(ENGINES)}, got {engine!r}")
-    if engine == "compiled" and importlib.util.find_spec("codesign.compiled") is None:
+    if engine == "compiled" and importlib.util.find_spec("codesign.sweep.compiled_engine") is None:
         raise CodesignError(
-            "--engine compiled: the compiled engine is not available (no codesign.compiled module)"
+            "--engine compiled: the compiled engine is not available "
+            "(no codesign.sweep.compiled_engine module)"
         )
 
 
@@ -154,7 +155,7 @@ def run_chunk(
 ) -> list[dict[str, Any]]:
     """The unit of work sent to a worker.
 
-    With ``engine="compiled"``: ``codesign.compiled.run_batch(base, configs)`` takes the base
+    With ``engine="compiled"``: ``codesign.sweep.compiled_engine.run_batch`` takes the base
     table and a list of run configs and returns, in the same order, one dict per config with
     ``status`` ("ok" | "diverged" | "failed"), ``metrics`` (the keys of
     :func:`codesign.metrics.compute_metrics`, ``None`` when failed) and optionally ``error``.
@@ -163,11 +164,12 @@ def run_chunk(
     if engine == "python":
         return [run_one(base, item, keep_trajectory) for item in items]
     check_engine(engine)
-    from codesign.compiled import run_batch  # type: ignore[import-not-found]
+    from codesign.sweep.compiled_engine import run_batch
 
     started, t0 = utc_now(), time.perf_counter()
     try:
-        outs = list(run_batch(dict(base), [cfg for _, cfg in items]))
+        outs = list(run_batch(dict(base), [cfg for _, cfg in items],
+                              python=lambda cfg: run_one(base, ("", cfg))))
         if len(outs) != len(items):
             raise CodesignError(
                 f"compiled run_batch returned {len(outs)} results for {len(items)} configs"

@@ -13,12 +13,13 @@ import numpy as np
 import pytest
 
 from codesign import bench
-from codesign.compiled import compile_function, disturbance_sequence, run_batch
+from codesign.compiled import compile_function, disturbance_sequence
 from codesign.controllers import make_controller
 from codesign.problem import FastFunction
 from codesign.simulate import simulate
 from codesign.solvers import make_solver
 from codesign.study import load_study
+from codesign.sweep.compiled_engine import run_batch
 from codesign.sweep.grid import SweepSpec, expand
 
 SOLVERS = ("ipopt", "sqpmethod", "gauss-newton", "lm")

@@ -1,0 +1,179 @@
+"""The ``--engine compiled`` sweep engine: :func:`run_batch` runs a sweep's configs through
+:class:`codesign.compiled.CompiledImsmc`, grouped by structure (one study build and one compiled
+Function per group, cached per process); anything without a compiled form runs on the Python
+engine (:func:`codesign.sweep.executors.run_one`).
+
+Imports run one way: ``codesign.sweep`` → ``codesign.compiled``, never back.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from codesign.compiled import COMPILED_SOLVERS, CompiledImsmc, disturbance_sequence
+from codesign.controllers.imsmc import ImsmcConfig
+from codesign.errors import CodesignError
+from codesign.metrics import compute_metrics
+from codesign.params import parse_params
+from codesign.plant import DisturbanceWindow, Plant, as_matrix
+
+__all__ = ["run_batch", "configs_for"]
+
+_CACHE: dict[str, CompiledImsmc] = {}  # per process: one compiled law per structural key
+
+
+def _structure_key(table: Mapping[str, Any]) -> str:
+    """What decides the compiled Function: the run table without Δ, x(0), disturbance."""
+    rest = {k: v for k, v in table.items() if k not in ("delta", "x0", "disturbance")}
+    return hashlib.sha256(json.dumps(rest, sort_keys=True, default=str).encode()).hexdigest()
+
+
+#: the Python engine for one config, ``config → run_one``-shaped dict (status, metrics, error);
+#: :func:`codesign.sweep.executors.run_chunk` passes its ``run_one`` (this module does not
+#: import the executors: the import arrow runs executors → compiled_engine → compiled)
+PythonEngine = Callable[[dict[str, Any]], Mapping[str, Any]]
+
+
+def _python_result(python: PythonEngine | None, config: Mapping[str, Any]) -> dict[str, Any]:
+    if python is None:
+        return _failed(CodesignError(
+            "compiled engine: this config has no compiled form and no Python engine was given"))
+    r = python(dict(config))
+    return {"status": r["status"], "metrics": r["metrics"], "error": r["error"], "engine": "python"}
+
+
+def _variant(study: Any, table: Mapping[str, Any]) -> tuple[Plant, np.ndarray]:
+    """The plant and x(0) of a run that differs from ``study`` only in Δ, x(0) and the
+    disturbance (what :func:`_structure_key` leaves out), without rebuilding the study."""
+    plant = study.plant
+    delta = as_matrix(table.get("delta", 0.0), "delta", plant.delta.shape)
+    x0 = as_matrix(table["x0"], "x0", (plant.nx, 1)).ravel()
+    windows = tuple(
+        DisturbanceWindow(int(w["start"]), int(w["stop"]),
+                          tuple(float(v) for v in np.ravel(w["value"])))
+        for w in table.get("disturbance", [])
+    )
+    return dataclasses.replace(plant, delta=delta, disturbance=windows), x0
+
+
+def _failed(exc: BaseException) -> dict[str, Any]:
+    lines = str(exc).strip().splitlines()
+    return {"status": "failed", "metrics": None,
+            "error": f"{type(exc).__name__}: {lines[0] if lines else ''}"[:500]}
+
+
+def run_batch(
+    base: dict[str, Any], configs: list[dict[str, Any]], python: PythonEngine | None = None
+) -> list[dict[str, Any]]:
+    """The ``--engine compiled`` contract (:func:`codesign.sweep.executors.run_chunk`): one
+    dict per config, in order, with ``status`` (ok | diverged | failed), ``metrics`` (the keys
+    of :func:`codesign.metrics.compute_metrics` plus the IMSMC summary counters), ``error``
+    and ``engine``. Configs of ``imsmc`` with ``gauss-newton`` or ``lm`` run compiled, grouped
+    by everything but Δ, x(0) and the disturbance (one study build and one compiled Function
+    per group, cached in the process); any other config (another controller, IPOPT, SQP) runs
+    on the Python engine ``python``, one by one (``"engine": "python"``; without one, such a
+    config is a failed row).
+
+    Parameters
+    ----------
+    base : dict
+        The sweep's base study table.
+    configs : list of dict
+        Run configs (:func:`codesign.sweep.grid.run_table` shape).
+    python : callable, optional
+        ``config → result`` for configs without a compiled form.
+
+    Returns
+    -------
+    list of dict
+        One result per config, in order.
+    """
+    from codesign.study import build_study
+    from codesign.sweep.grid import run_table
+
+    results: list[dict[str, Any] | None] = [None] * len(configs)
+    groups: dict[str, list[tuple[int, dict[str, Any]]]] = {}
+    for i, cfg in enumerate(configs):
+        try:
+            table = run_table(base, cfg)
+            groups.setdefault(_structure_key(table), []).append((i, table))
+        except Exception as exc:  # a config that cannot be built is a failed row, not a lost batch
+            results[i] = _failed(exc)
+    for key, members in groups.items():
+        try:
+            with warnings.catch_warnings(), np.errstate(all="ignore"):
+                warnings.simplefilter("ignore")
+                study = build_study(members[0][1], warn=False)
+                params = parse_params(
+                    ImsmcConfig, study.controller_params.get("imsmc"), prefix="imsmc"
+                )
+                if study.controllers[0] != "imsmc" or params.solver not in COMPILED_SOLVERS:
+                    for i, _ in members:
+                        results[i] = _python_result(python, configs[i])
+                    continue
+                if key not in _CACHE:
+                    _CACHE[key] = CompiledImsmc(study.plant.nominal(), params, study.steps)
+            law = _CACHE[key]
+        except Exception as exc:
+            for i, _ in members:
+                results[i] = _failed(exc)
+            continue
+        runs_in: list[tuple[int, Plant, np.ndarray]] = []
+        for i, table in members:
+            try:
+                runs_in.append((i, *_variant(study, table)))
+            except Exception as exc:
+                results[i] = _failed(exc)
+        try:
+            with np.errstate(all="ignore"):
+                runs = law.run_many(
+                    np.array([x0 for _, _, x0 in runs_in]).reshape(-1, law.layout.nx),
+                    np.array([pl.A_true.ravel(order="F") for _, pl, _ in runs_in]),
+                    np.array([disturbance_sequence(pl, law.steps) for _, pl, _ in runs_in]),
+                    divergence=study.divergence,
+                )
+        except Exception as exc:
+            for i, _, _ in runs_in:
+                results[i] = _failed(exc)
+            continue
+        for (i, plant, _), run in zip(runs_in, runs, strict=True):
+            metrics = compute_metrics(run.x, run.u, run.s, plant.disturbance, study.metrics,
+                                      run.status, run.stop_step)
+            metrics.update(law.summary(run))
+            results[i] = {"status": run.status, "metrics": metrics, "error": None,
+                          "engine": "compiled"}
+    return [r if r is not None else _failed(RuntimeError("not run")) for r in results]
+
+
+def configs_for(base: Mapping[str, Any], deltas: Sequence[float], x0s: Sequence[Sequence[float]],
+                controller: str = "imsmc") -> list[dict[str, Any]]:
+    """Run configs (the sweep's shape) for every Δ × x(0), e.g. for a Monte Carlo benchmark.
+
+    Parameters
+    ----------
+    base : mapping
+        The base study table (its ``name`` labels the configs).
+    deltas : sequence of float
+        Δ values.
+    x0s : sequence of sequence of float
+        Initial states.
+    controller : str
+        The controller of every config.
+
+    Returns
+    -------
+    list of dict
+        One config per Δ × x(0).
+    """
+    return [
+        {"study": base.get("name", "study"), "base": "", "controller": controller,
+         "delta": float(d), "x0": [float(v) for v in x0], "disturbance_scale": 1.0, "set": {}}
+        for d in deltas for x0 in x0s
+    ]
