@@ -54,13 +54,13 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from codesign.controllers.imsmc import ImsmcConfig
 from codesign.errors import CodesignError
+from codesign.imsmc_setup import ImsmcConfig, ImsmcSetup, imsmc_summary, sliding_variable
 from codesign.plant import NominalModel, Plant
-from codesign.problem import FastFunction, SubProblem, build_problem
+from codesign.problem import FastFunction, SubProblem
+from codesign.reaching import clip_mu0, deviation, mu0_out_of_range
 from codesign.simulate import DIVERGENCE_THRESHOLD
-from codesign.solvers import make_solver, merge_options, solver_plugin
-from codesign.surface import resolve_surface
+from codesign.solvers import make_solver
 
 __all__ = [
     "DEFAULT_ITERS",
@@ -180,6 +180,15 @@ class UnrolledSolve:
         # w from v: w_fixed of p with the free entries replaced (SubProblem.expand)
         self.expand = ca.Function(f"expand_{sub.name}", [sub.v, sub.p], [sub.w_of_v])
 
+    def start(self, w: ca.MX, warm: bool) -> ca.MX:
+        """The first iterate: ``w``'s free entries (``warm``) or zero, slacks 0
+        (:meth:`codesign.problem.SubProblem.restrict`)."""
+        sub = self.sub
+        if not warm:
+            return ca.MX.zeros(sub.nv)
+        v = w[sub.free.tolist()]
+        return ca.vertcat(v, ca.MX.zeros(sub.n_slack)) if sub.n_slack else v
+
     def project(self, v: ca.MX) -> ca.MX:
         if not self.bounded:
             return v
@@ -268,18 +277,18 @@ class CompiledImsmc:
             )
         self.model, self.config, self.steps = model, config, int(steps)
         self.codegen, self.threads = codegen, threads
-        self.problem = build_problem(model, config.N, config.formulation, config.formulation_params)
-        self.layout = lay = self.problem.layout
-        self.options = merge_options(solver_plugin(config.solver), config.solver_options)
+        self.setup = setup = ImsmcSetup.build(model, config)
+        self.problem = setup.problem
+        self.layout = lay = setup.layout
+        self.options = setup.solver_options
         fixed = int(self.options["fixed_iters"])
         self.iters = int(iters) if iters else (fixed if fixed > 0 else DEFAULT_ITERS[config.solver])
-        self.G0 = resolve_surface(model, config.G0, "imsmc.G0", solver=config.lmi_solver)
-        self.w0 = lay.pack_w(np.zeros(lay.N), self.G0, config.mu0_init)
-        self.clips = self.problem.spec.clip_mu0
-        names = ("full", "LG", "L") if self.clips else ("full", "L")
+        self.G0 = setup.G0
+        self.w0 = setup.w0
+        self.clips = setup.clips
         self.solves = {
             n: UnrolledSolve(self.problem.subproblems[n], config.solver, self.options, self.iters)
-            for n in names
+            for n in setup.subproblem_names
         }
         nx, nu, N = lay.nx, lay.nu, lay.N
         self.rows: dict[str, slice] = {}
@@ -310,17 +319,15 @@ class CompiledImsmc:
         p, w_prev = ca.MX.sym("p", lay.np), ca.MX.sym("w", lay.nw)
         i_mu, sl_G, sl_w = lay.w_slices()["mu0"].start, lay.w_slices()["G"], lay.p_slices()["wfix"]
         full = self.solves["full"]
-        v0 = full.sub.free
-        v_start = w_prev[v0.tolist()] if cfg.init == "warm" else ca.MX.zeros(v0.size)
-        v, _, ok = full.function(v_start, p)
+        v, _, ok = full.function(full.start(w_prev, cfg.init == "warm"), p)
         w = full.expand(v, p)
         tried = ca.if_else(_finite(v), ca.mmax(ca.fabs(w[sl_G])), 0)
         mu_raw = w[i_mu]
         failed = ca.if_else(ok, 0, 2)
         clipped = resolved = ca.MX(0)
         if self.clips:
-            mu = ca.if_else(mu_raw >= 1.0, 0.99, ca.if_else(mu_raw <= 0.0, 0.01, mu_raw))
-            clipped = ca.logic_and(ok, ca.logic_or(mu_raw >= 1.0, mu_raw <= 0.0))
+            mu = clip_mu0(mu_raw)
+            clipped = ca.logic_and(ok, mu0_out_of_range(mu_raw))
             resolved = ok if cfg.resolve == "always" else clipped
             w_c = ca.vertcat(w[:i_mu], mu, w[i_mu + 1 :])
             p2 = ca.vertcat(p[: sl_w.start], w_c, p[sl_w.stop :])
@@ -328,7 +335,7 @@ class CompiledImsmc:
             # the LG solve runs only when it is needed (a Switch, not an if_else)
             q = ca.MX.sym("q", lay.np)
             wq = q[sl_w]
-            v_lg, _, ok_lg = lg.function(wq[lg.sub.free.tolist()], q)
+            v_lg, _, ok_lg = lg.function(lg.start(wq, True), q)
             w_lg = lg.expand(v_lg, q)
             tried_lg = ca.if_else(_finite(v_lg), ca.mmax(ca.fabs(w_lg[sl_G])), 0)
             f_lg = ca.Function("lg_solve", [q], [w_lg, ok_lg, tried_lg])
@@ -351,9 +358,7 @@ class CompiledImsmc:
         lay = self.layout
         p, w_prev = ca.MX.sym("p", lay.np), ca.MX.sym("w", lay.nw)
         sol = self.solves["L"]
-        free = sol.sub.free
-        v_start = w_prev[free.tolist()] if self.config.init == "warm" else ca.MX.zeros(free.size)
-        v, _, ok = sol.function(v_start, p)
+        v, _, ok = sol.function(sol.start(w_prev, self.config.init == "warm"), p)
         w = sol.expand(v, p)
         return ca.Function(
             "branch_band", [p, w_prev], [w, ok, math.nan, 0, 0, 0, ca.if_else(ok, 0, 1)]
@@ -363,21 +368,18 @@ class CompiledImsmc:
     def step_function(self) -> ca.Function:
         """``(z, f(k), a) → (z_next, y)``: one step of Algorithm 1 and the plant."""
         cfg, lay, model = self.config, self.layout, self.model
-        nx, nu, n1, N = lay.nx, lay.nu, lay.n1, lay.N
+        nx, nu, N = lay.nx, lay.nu, lay.N
         z, fk, a = ca.MX.sym("z", self.nz), ca.MX.sym("f", nx), ca.MX.sym("a", nx * nx)
         st = self._split_z(z)
         x, w_prev = st["x"], st["w"]
         Xk = ca.vertcat(x, st["Xk"][: nx * (N - 1)])  # Algorithm 1 step 5 for the new state
         Xkm1 = st["Xk"]
         sl = lay.w_slices()
-        G = ca.reshape(w_prev[sl["G"]], nu, n1)
-        zt = ca.mtimes(ca.DM(model.rf.T), x)
-        s = ca.mtimes(G, zt[:n1]) + zt[n1:]
-        mu_prev = w_prev[sl["mu0"]]
-        sgn_prev = ca.if_else(st["s_prev"] > 0, 1, -1)
-        dev = s - ((1.0 - mu_prev) * st["s_prev"] - cfg.xiT * sgn_prev)
+        s = sliding_variable(w_prev, x, lay, model.rf.T)
+        dev = deviation(s, st["s_prev"], w_prev[sl["mu0"]], cfg.xiT)
         varpi = ca.if_else(st["first"] > 0, st["varpi"], st["varpi"] + dev)
-        p = ca.vertcat(Xk, Xkm1, st["Ukm1"], s, varpi, cfg.xiT, w_prev)
+        # wfix and wprev (ctx.w_prev) both start as the previous step's w
+        p = ca.vertcat(Xk, Xkm1, st["Ukm1"], s, varpi, cfg.xiT, w_prev, w_prev)
         assert p.numel() == lay.np
         in_band = ca.sqrt(ca.sumsqr(s)) <= cfg.Omega
         branch = ca.Function.if_else("band_switch", self._branch_band(), self._branch_full())
@@ -473,25 +475,23 @@ class CompiledImsmc:
         ``<sub>:nonfinite`` is the only failure a fixed-count solve has)."""
         t = run.telemetry
         codes, n = np.unique(t["failed_sub"].astype(int), return_counts=True)
-        counts = {
+        counts_by_status = {
             ("ok" if c == 0 else f"{_FAILED_SUB[int(c)]}:nonfinite"): int(m)
             for c, m in zip(codes, n, strict=True)
         }
         G = t["G"]
-        return {
-            "fallback_steps": int(t["fallback"].sum()),
-            "in_band_steps": int(t["in_band"].sum()),
-            "mu0_clipped_steps": int(t["clipped"].sum()),
-            "resolve_steps": int(t["resolved"].sum()),
-            "status_counts": dict(sorted(counts.items())),
-            "solver_iterations": int(t["iters"].sum()),
-            "max_abs_G": float(np.abs(G).max()) if G.size else 0.0,
-            "max_abs_G_tried": float(t["G_tried"].max()) if G.size else 0.0,
-            "final_G": (G[-1] if len(G) else self.w0[self.layout.w_slices()["G"]])
-            .reshape(self.layout.nu, self.layout.n1, order="F").tolist(),
-            "final_mu0": float(t["mu0"][-1]) if len(G) else float(self.config.mu0_init),
-            "compiled_iters": self.iters,
+        final_w = np.concatenate([t["L"][-1], G[-1], t["mu0"][-1:]]) if len(G) else self.w0
+        counts = {
+            "fallback_steps": t["fallback"].sum(), "in_band_steps": t["in_band"].sum(),
+            "mu0_clipped_steps": t["clipped"].sum(), "resolve_steps": t["resolved"].sum(),
         }
+        return imsmc_summary(
+            self.layout, final_w, counts, counts_by_status, int(t["iters"].sum()),
+            float(np.abs(G).max()) if G.size else 0.0,
+            float(t["G_tried"].max()) if G.size else 0.0,
+            float(np.linalg.norm(G, axis=1).max()) if G.size else 0.0,
+            {"compiled_iters": self.iters},
+        )
 
 
 def disturbance_sequence(plant: Plant, steps: int) -> np.ndarray:

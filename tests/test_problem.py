@@ -133,7 +133,7 @@ def test_layout_vec_g_is_column_major_like_the_papers_remark() -> None:
     assert w.tolist() == [10.0, 11.0, 0.0, 3.0, 1.0, 4.0, 2.0, 5.0, 0.5]
     L, G2, mu0 = lay.unpack_w(w)
     assert np.array_equal(G2, G) and mu0 == 0.5 and L.tolist() == [10.0, 11.0]
-    assert lay.nw == 9 and lay.np == 5 * 2 * 2 + 2 * 2 + 2 + 2 + 1 + 9
+    assert lay.nw == 9 and lay.np == 5 * 2 * 2 + 2 * 2 + 2 + 2 + 1 + 9 + 9  # wfix, wprev
 
 
 def test_subproblems_read_fixed_entries_from_p(rng: np.random.Generator) -> None:

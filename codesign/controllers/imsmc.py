@@ -27,29 +27,18 @@ from __future__ import annotations
 import math
 from collections import Counter
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from codesign.controllers.base import StepOutput, jsonable, register_controller
 from codesign.diagnostics import StepDiagnoser
-from codesign.formulation import formulation_spec, parse_formulation_params
-from codesign.params import (
-    int_at_least,
-    is_str,
-    is_table,
-    nonnegative,
-    one_of,
-    open_unit,
-    param,
-    positive,
-)
+from codesign.formulation import formulation_spec
+from codesign.imsmc_setup import COUNT_KEYS, ImsmcConfig, ImsmcSetup, imsmc_summary, sliding_variable
 from codesign.plant import NominalModel
-from codesign.problem import CoDesignProblem, FastFunction, build_problem
+from codesign.problem import CoDesignProblem, FastFunction
 from codesign.reaching import AccumulatedCompensator, clip_mu0
-from codesign.solvers import SolveResult, make_solver, merge_options, solver_plugin
-from codesign.surface import resolve_surface
+from codesign.solvers import SolveResult, make_solver
 
 __all__ = ["DIAG_COLUMNS", "ImsmcConfig", "ImsmcController", "clip_mu0"]
 
@@ -57,75 +46,22 @@ __all__ = ["DIAG_COLUMNS", "ImsmcConfig", "ImsmcController", "clip_mu0"]
 DIAG_COLUMNS = ("jac_rank", "jac_cond", "G_norm", "unattained", "ill_posed")
 
 
-def is_bool(v: Any) -> str | None:
-    return None if isinstance(v, bool) else "expected true or false"
-
-
-@dataclass(frozen=True)
-class ImsmcConfig:
-    N: int = param(2, int_at_least(1), "length N of the input-mapping data window")
-    xiT: float = param(0.01, positive, "ξT, the switching gain (> 0)")
-    Omega: float = param(
-        0.05,
-        nonnegative,
-        "Ω, the band ‖s‖ ≤ Ω inside which G, μ0 are kept "
-        "(Theorem 1; codesign.theory.omega_bound gives it for a chosen δ̄)",
-    )
-    G0: Any = param(
-        "lmi", None, "initial surface G(0): 'lmi' (the robust law's), 'paper', 'zero' or a matrix"
-    )
-    lmi_solver: str = param("SCS", one_of("SCS", "CLARABEL"), "cvxpy solver for G0 = 'lmi'")
-    mu0_init: float = param(
-        0.1, open_unit, "μ0 before the first solve (kept if step 0 is in the band)"
-    )
-    solver: str = param(
-        "gauss-newton", is_str, "per-step solver: gauss-newton, lm, ipopt, sqpmethod"
-    )
-    solver_options: Any = param(None, is_table, "options table for the solver (see docs/imsmc.md)")
-    init: str = param(
-        "zero",
-        one_of("zero", "warm"),
-        "initial iterate: zero (the paper) or warm (previous solution)",
-    )
-    formulation: str = param(
-        "paper", is_str, "per-step problem formulation (codesign.formulation registry)"
-    )
-    formulation_params: Any = param(None, is_table, "parameters of the formulation")
-    resolve: str = param(
-        "clipped",
-        one_of("clipped", "always"),
-        "re-solve (L, G) after Algorithm 1's μ0 rule: only when it changed μ0, or always",
-    )
-    diagnostics: bool = param(
-        True, is_bool, "record per-step well-posedness diagnostics (codesign.diagnostics)"
-    )
-
-    def validate(self, prefix: str) -> None:
-        spec = formulation_spec(self.formulation, field=f"{prefix}.formulation")
-        parse_formulation_params(
-            spec, self.formulation_params, prefix=f"{prefix}.formulation_params"
-        )
-        merge_options(solver_plugin(self.solver), self.solver_options)
-
-
 class ImsmcController:
     name = "imsmc"
 
     def __init__(self, config: ImsmcConfig, model: NominalModel) -> None:
+        self.setup = setup = ImsmcSetup.build(model, config)
         self.config = config
         self.model = model
-        self.problem: CoDesignProblem = build_problem(
-            model, config.N, config.formulation, config.formulation_params
-        )
-        self.layout = lay = self.problem.layout
-        self.G0 = resolve_surface(model, config.G0, "imsmc.G0", solver=config.lmi_solver)
-        self.clips = self.problem.spec.clip_mu0
-        needed = ("full", "LG", "L") if self.clips else ("full", "L")
+        self.problem: CoDesignProblem = setup.problem
+        self.layout = lay = setup.layout
+        self.G0 = setup.G0
+        self.clips = setup.clips
+        self.solver_options = setup.solver_options
         self.solvers = {
-            n: make_solver(config.solver, self.problem.subproblems[n], config.solver_options)
-            for n in needed
+            n: make_solver(config.solver, self.problem.subproblems[n], self.solver_options)
+            for n in setup.subproblem_names
         }
-        self.solver_options = merge_options(solver_plugin(config.solver), config.solver_options)
         self._law = FastFunction(self.problem.functions["law"])
         self._feas_tol = self.problem.spec.feasibility_tol
         if self._feas_tol is not None:
@@ -134,11 +70,12 @@ class ImsmcController:
         self._i_mu = lay.w_slices()["mu0"].start
         self._sl_G = lay.w_slices()["G"]
         ps = lay.p_slices()
-        self._sl_w, self._sl_s, self._sl_varpi, self._sl_xi = (
+        self._sl_w, self._sl_s, self._sl_varpi, self._sl_xi, self._sl_wprev = (
             ps["wfix"],
             ps["s"],
             ps["varpi"],
             ps["xiT"],
+            ps["wprev"],
         )
         self._T = model.rf.T
         self._G_cols = tuple(f"G{i + 1}" for i in range(lay.nG))
@@ -162,12 +99,10 @@ class ImsmcController:
         self._p = np.zeros(lay.np)
         self._p[self._sl_xi] = self.config.xiT
         self._comp = AccumulatedCompensator(lay.nu)
-        self._w = lay.pack_w(np.zeros(lay.N), self.G0, self.config.mu0_init)
+        self._w = self.setup.w0
         self._s_prev: np.ndarray | None = None
         self._status: Counter[str] = Counter()
-        self._counts = Counter(
-            {"fallback_steps": 0, "in_band_steps": 0, "mu0_clipped_steps": 0, "resolve_steps": 0}
-        )
+        self._counts = Counter(dict.fromkeys(COUNT_KEYS, 0))
         self._iters = 0
         self._max_abs_G = 0.0  # over the G(k+1) the law set, k >= 0 (G(0) = G0 not included)
         self._max_abs_G_tried = 0.0  # over every finite G a solver returned, accepted or not
@@ -203,23 +138,18 @@ class ImsmcController:
         sub = prob.subproblems["full"]
         return bool(np.all(g >= sub.lbg - tol) and np.all(g <= sub.ubg + tol))
 
-    def _surface(self, w: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """``s = Ḡ x = [G I] T x`` with G from ``w``."""
-        lay = self.layout
-        z = self._T @ x
-        return w[self._sl_G].reshape(lay.nu, lay.n1, order="F") @ z[: lay.n1] + z[lay.n1 :]
-
     def step(self, k: int, x: np.ndarray) -> StepOutput:
         cfg, lay, p = self.config, self.layout, self._p
         lay.push_state(p, x)
         w_prev = self._w
-        s = self._surface(w_prev, x)
+        s = sliding_variable(w_prev, x, lay, self._T)
         if self._s_prev is not None:
             self._comp.update(s, self._s_prev, float(w_prev[self._i_mu]), cfg.xiT)
         varpi = self._comp.value
         p[self._sl_s] = s
         p[self._sl_varpi] = varpi
         p[self._sl_w] = w_prev
+        p[self._sl_wprev] = w_prev  # ctx.w_prev: stays the previous step's w through the re-solve
         in_band = math.sqrt(float(s @ s)) <= cfg.Omega
         warm = cfg.init == "warm"
         subs = self.problem.subproblems
@@ -311,19 +241,18 @@ class ImsmcController:
         )
 
     def summary(self) -> dict[str, Any]:
-        lay = self.layout
-        _, G, mu0 = lay.unpack_w(self._w)
-        return {
-            **dict(self._counts),
-            "status_counts": dict(sorted(self._status.items())),
-            "solver_iterations": self._iters,
-            "max_abs_G": self._max_abs_G,
-            "max_abs_G_tried": self._max_abs_G_tried,
-            "max_G_norm": self._max_G_norm,
-            **(dict(self._diag_counts) if self._diag is not None else {}),
-            "final_G": G.tolist(),
-            "final_mu0": mu0,
-        }
+        """The run summary (:func:`codesign.imsmc_setup.imsmc_summary`).
+
+        Returns
+        -------
+        dict
+            Counters, status counts, G statistics, final G and μ0.
+        """
+        return imsmc_summary(
+            self.layout, self._w, self._counts, self._status, self._iters, self._max_abs_G,
+            self._max_abs_G_tried, self._max_G_norm,
+            dict(self._diag_counts) if self._diag is not None else None,
+        )
 
 
 @register_controller(

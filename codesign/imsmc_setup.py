@@ -1,0 +1,226 @@
+"""The IMSMC set-up of Algorithm 1, built once from ``(model, config)`` and consumed by both
+closed loops: the Python per-step controller (:class:`codesign.controllers.imsmc.
+ImsmcController`) and the compiled CasADi loop (:class:`codesign.compiled.CompiledImsmc`).
+
+:class:`ImsmcSetup` holds what both need: the per-step problem (the formulation built by
+:func:`codesign.problem.build_problem`), the initial surface G(0) (``imsmc.G0`` resolved), the
+sub-problems Algorithm 1 solves (``full``, ``LG`` when the formulation keeps the μ0 rule,
+``L``), the merged solver options and the decision vector before step 0. The sliding
+variable :func:`sliding_variable` (``s = Ḡ x``, ``Ḡ = [G I] T``) works on numpy and CasADi
+alike, as do the μ0 rule and the compensator deviation of :mod:`codesign.reaching`;
+:func:`imsmc_summary` is the run summary of both loops.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from codesign.formulation import formulation_spec, parse_formulation_params
+from codesign.params import (
+    int_at_least,
+    is_str,
+    is_table,
+    nonnegative,
+    one_of,
+    open_unit,
+    param,
+    positive,
+)
+from codesign.plant import NominalModel
+from codesign.problem import CoDesignProblem, Layout, build_problem
+from codesign.solvers import merge_options, solver_plugin
+from codesign.surface import resolve_surface
+
+__all__ = ["COUNT_KEYS", "ImsmcConfig", "ImsmcSetup", "imsmc_summary", "sliding_variable"]
+
+#: per-run step counters of both loops, in the order metrics.json lists them
+COUNT_KEYS = ("fallback_steps", "in_band_steps", "mu0_clipped_steps", "resolve_steps")
+
+
+def is_bool(v: Any) -> str | None:
+    """None for a bool, else the error text (a :func:`codesign.params.param` check)."""
+    return None if isinstance(v, bool) else "expected true or false"
+
+
+@dataclass(frozen=True)
+class ImsmcConfig:
+    N: int = param(2, int_at_least(1), "length N of the input-mapping data window")
+    xiT: float = param(0.01, positive, "ξT, the switching gain (> 0)")
+    Omega: float = param(
+        0.05,
+        nonnegative,
+        "Ω, the band ‖s‖ ≤ Ω inside which G, μ0 are kept "
+        "(Theorem 1; codesign.theory.omega_bound gives it for a chosen δ̄)",
+    )
+    G0: Any = param(
+        "lmi", None, "initial surface G(0): 'lmi' (the robust law's), 'paper', 'zero' or a matrix"
+    )
+    lmi_solver: str = param("SCS", one_of("SCS", "CLARABEL"), "cvxpy solver for G0 = 'lmi'")
+    mu0_init: float = param(
+        0.1, open_unit, "μ0 before the first solve (kept if step 0 is in the band)"
+    )
+    solver: str = param(
+        "gauss-newton", is_str, "per-step solver: gauss-newton, lm, ipopt, sqpmethod"
+    )
+    solver_options: Any = param(None, is_table, "options table for the solver (see docs/imsmc.md)")
+    init: str = param(
+        "zero",
+        one_of("zero", "warm"),
+        "initial iterate: zero (the paper) or warm (previous solution)",
+    )
+    formulation: str = param(
+        "paper", is_str, "per-step problem formulation (codesign.formulation registry)"
+    )
+    formulation_params: Any = param(None, is_table, "parameters of the formulation")
+    resolve: str = param(
+        "clipped",
+        one_of("clipped", "always"),
+        "re-solve (L, G) after Algorithm 1's μ0 rule: only when it changed μ0, or always",
+    )
+    diagnostics: bool = param(
+        True, is_bool, "record per-step well-posedness diagnostics (codesign.diagnostics)"
+    )
+
+    def validate(self, prefix: str) -> None:
+        spec = formulation_spec(self.formulation, field=f"{prefix}.formulation")
+        parse_formulation_params(
+            spec, self.formulation_params, prefix=f"{prefix}.formulation_params"
+        )
+        merge_options(solver_plugin(self.solver), self.solver_options)
+
+
+@dataclass(frozen=True)
+class ImsmcSetup:
+    """Algorithm 1's set-up for one nominal model and IMSMC config (see the module doc).
+
+    Attributes: ``model``, ``config``, ``problem`` (the built formulation), ``G0`` (nu × n1),
+    ``solver_options`` (the solver's defaults merged with ``config.solver_options``).
+    """
+
+    model: NominalModel
+    config: ImsmcConfig
+    problem: CoDesignProblem
+    G0: np.ndarray
+    solver_options: dict[str, Any]
+
+    @classmethod
+    def build(cls, model: NominalModel, config: ImsmcConfig) -> ImsmcSetup:
+        """Build the problem, resolve G(0) and merge the solver options, once.
+
+        Parameters
+        ----------
+        model : NominalModel
+            The nominal plant.
+        config : ImsmcConfig
+            The validated ``[imsmc]`` table.
+
+        Returns
+        -------
+        ImsmcSetup
+            The set-up both loops consume.
+        """
+        problem = build_problem(model, config.N, config.formulation, config.formulation_params)
+        G0 = resolve_surface(model, config.G0, "imsmc.G0", solver=config.lmi_solver)
+        options = merge_options(solver_plugin(config.solver), config.solver_options)
+        return cls(model, config, problem, np.asarray(G0, dtype=float), options)
+
+    @property
+    def layout(self) -> Layout:
+        """The problem's :class:`codesign.problem.Layout`."""
+        return self.problem.layout
+
+    @property
+    def clips(self) -> bool:
+        """Whether the formulation keeps Algorithm 1's μ0 rule (clip, then the LG re-solve)."""
+        return bool(self.problem.spec.clip_mu0)
+
+    @property
+    def subproblem_names(self) -> tuple[str, ...]:
+        """The sub-problems Algorithm 1 solves with this formulation."""
+        return ("full", "LG", "L") if self.clips else ("full", "L")
+
+    @property
+    def w0(self) -> np.ndarray:
+        """The decision vector before step 0: ``(L = 0, G(0), μ0_init)``."""
+        return self.layout.pack_w(np.zeros(self.layout.N), self.G0, self.config.mu0_init)
+
+
+def sliding_variable(w: Any, x: Any, layout: Layout, T: np.ndarray) -> Any:
+    """``s = Ḡ x = [G I] T x`` with G read from the decision vector ``w`` (column-major vec).
+
+    Parameters
+    ----------
+    w : numpy.ndarray or casadi.DM/SX/MX
+        The decision vector ``(L, vec G, μ0)`` (length nw).
+    x : numpy.ndarray or casadi.DM/SX/MX
+        The state (length nx).
+    layout : Layout
+        Sizes of ``w``.
+    T : numpy.ndarray
+        The regular-form transform (nx × nx).
+
+    Returns
+    -------
+    numpy.ndarray or casadi.DM/SX/MX
+        ``s`` (length nu), of ``w``'s kind.
+    """
+    nu, n1, sl = layout.nu, layout.n1, layout.w_slices()["G"]
+    if isinstance(w, (ca.SX, ca.MX, ca.DM)):
+        G, z = ca.reshape(w[sl], nu, n1), ca.mtimes(ca.DM(T), x)
+        return ca.mtimes(G, z[:n1]) + z[n1:]
+    z = T @ x
+    return w[sl].reshape(nu, n1, order="F") @ z[:n1] + z[n1:]
+
+
+def imsmc_summary(
+    layout: Layout,
+    final_w: np.ndarray,
+    counts: Mapping[str, int],
+    status_counts: Mapping[str, int],
+    iterations: int,
+    max_abs_G: float,
+    max_abs_G_tried: float,
+    max_G_norm: float,
+    extra: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The IMSMC run summary (metrics.json keys) of either loop.
+
+    Parameters
+    ----------
+    layout : Layout
+        Sizes of ``w``.
+    final_w : numpy.ndarray
+        The decision vector after the last step (``w0`` when no step ran).
+    counts : mapping
+        The :data:`COUNT_KEYS` step counters.
+    status_counts : mapping
+        Steps per solve status (``ok``, ``<sub>:<status>``).
+    iterations : int
+        Solver iterations summed over the run.
+    max_abs_G, max_abs_G_tried, max_G_norm : float
+        max |G(k+1)| used, max |G| any solve proposed, max ‖G(k+1)‖_F used.
+    extra : mapping, optional
+        Loop-specific counters, listed before ``final_G``.
+
+    Returns
+    -------
+    dict
+        The summary.
+    """
+    _, G, mu0 = layout.unpack_w(final_w)
+    return {
+        **{k: int(counts[k]) for k in COUNT_KEYS},
+        "status_counts": dict(sorted(status_counts.items())),
+        "solver_iterations": int(iterations),
+        "max_abs_G": float(max_abs_G),
+        "max_abs_G_tried": float(max_abs_G_tried),
+        "max_G_norm": float(max_G_norm),
+        **dict(extra or {}),
+        "final_G": G.tolist(),
+        "final_mu0": mu0,
+    }

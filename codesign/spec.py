@@ -1,0 +1,226 @@
+"""What a formulation returns (:class:`ProblemSpec`, :class:`SoftConstraint`) and the one check
+that a returned spec is a well-formed problem (:func:`check_spec`).
+
+Soft constraints are turned into solver-neutral pieces here, in one place, so no formulation
+needs solver-specific penalty code: for a least-squares spec (a residual, no objective) each
+soft constraint ``lower ≤ expr ≤ upper`` with weight ``ρ`` adds the residual rows
+``√ρ · (max(expr − upper, 0) + max(lower − expr, 0))`` (Gauss-Newton/LM minimise them like any
+residual row; IPOPT/SQP minimise the same ``‖r‖²``); for a spec with an objective it adds the
+same ``ρ‖violation‖²`` to the objective. Extra decision variables (``slack``, with their own
+bounds) are free in every sub-problem, beside the free blocks of ``w``.
+
+:func:`check_spec` refuses, with one line naming the formulation: a result that is not a
+:class:`ProblemSpec`; a residual/objective/constraint that is not a CasADi ``SX`` (or a
+number); a non-scalar objective; bounds of the wrong length, NaN, ``lb = +inf`` or
+``ub = −inf``, or ``lb > ub``; a soft constraint's weight that is not finite and > 0; an
+expression with a symbol that is none of ``w``, ``p`` and the declared slacks.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from codesign.context import SymbolicContext
+from codesign.errors import ConfigError
+
+__all__ = ["CheckedSpec", "ProblemSpec", "SoftConstraint", "check_spec"]
+
+
+@dataclass(frozen=True)
+class SoftConstraint:
+    """``lower ≤ expr ≤ upper``, violated at a cost ``weight · ‖violation‖²``.
+
+    ``expr`` is an ``SX`` in ``w``, ``p`` and the slacks; ``lower``/``upper`` are numbers or
+    vectors of ``expr``'s length (``±inf``: no side); ``weight`` > 0, finite.
+    """
+
+    expr: Any
+    lower: Any = -np.inf
+    upper: Any = np.inf
+    weight: float = 1.0
+
+
+@dataclass(frozen=True)
+class ProblemSpec:
+    """What a formulation returns.
+
+    - ``residual``: a vector; least-squares solvers minimise ``‖residual‖²``.
+    - ``objective``: a scalar for general solvers; leave ``None`` for pure least squares
+      (the objective is then ``‖residual‖²``). Giving an objective makes the problem
+      non-least-squares: Gauss-Newton and LM refuse it.
+    - ``g``, ``lbg``, ``ubg``: hard general constraints ``lbg ≤ g(w, p) ≤ ubg`` (IPOPT/SQP
+      natively, Gauss-Newton/LM by the solver's documented penalty fallback).
+    - ``lbw``, ``ubw``: box bounds on the full ``w`` (length nw; ``None`` = free).
+    - ``slack``, ``lbs``, ``ubs``: extra decision variables (an ``SX`` column from
+      :meth:`codesign.context.SymbolicContext.slack`) and their bounds (``None`` = free);
+      free in every sub-problem, started at 0, not part of ``w``.
+    - ``soft``: :class:`SoftConstraint` s, turned into residual rows (least squares) or
+      objective terms by :func:`check_spec`.
+    - ``clip_mu0``: apply Algorithm 1's μ0 rule (≥ 1 → 0.99, ≤ 0 → 0.01, then re-solve L, G).
+    - ``feasibility_tol``: when set, the constraints and bounds are hard: a returned point that
+      violates ``lbg ≤ g ≤ ubg`` or ``lbw ≤ w ≤ ubw`` by more than this is a failed solve
+      (status ``infeasible``, the step falls back). Use it when a penalty method's near-miss
+      would break what the constraint guarantees (``certified``).
+    - ``description``: one line for metrics.json.
+    """
+
+    residual: ca.SX | None = None
+    objective: ca.SX | None = None
+    g: ca.SX | None = None
+    lbg: Any = -np.inf
+    ubg: Any = np.inf
+    lbw: np.ndarray | None = None
+    ubw: np.ndarray | None = None
+    slack: ca.SX | None = None
+    lbs: Any = None
+    ubs: Any = None
+    soft: tuple[SoftConstraint, ...] = field(default_factory=tuple)
+    clip_mu0: bool = True
+    feasibility_tol: float | None = None
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class CheckedSpec:
+    """A validated spec in the builder's terms: ``r`` (residual with the soft rows, or None),
+    ``f`` (scalar objective), ``g``, ``lbg``, ``ubg``, ``lbw``, ``ubw``, ``slack`` (ns × 1, maybe
+    0 × 1), ``lbs``, ``ubs``, ``least_squares``."""
+
+    r: ca.SX | None
+    f: ca.SX
+    g: ca.SX
+    lbg: np.ndarray
+    ubg: np.ndarray
+    lbw: np.ndarray
+    ubw: np.ndarray
+    slack: ca.SX
+    lbs: np.ndarray
+    ubs: np.ndarray
+    least_squares: bool
+
+
+def _sx(value: Any, what: str, fail: Any) -> ca.SX:
+    if isinstance(value, ca.SX):
+        return value
+    if isinstance(value, ca.DM | int | float | np.ndarray) and not isinstance(value, bool):
+        return ca.SX(ca.DM(value))
+    fail(f"{what}: expected a CasADi SX expression, got {type(value).__name__}")
+    raise AssertionError  # fail raises
+
+
+def _vec(value: Any, n: int, what: str, fail: Any, default: float) -> np.ndarray:
+    if value is None:
+        return np.full(n, default)
+    try:
+        arr = np.full(n, float(value)) if np.ndim(value) == 0 else np.asarray(value, float).ravel()
+    except (TypeError, ValueError):
+        fail(f"{what}: expected numbers, got {type(value).__name__}")
+    if arr.size != n:
+        fail(f"{what}: expected {n} entries, got {arr.size}")
+    if np.isnan(arr).any():
+        fail(f"{what}: expected numbers, got NaN")
+    return arr
+
+
+def _pair(lb: Any, ub: Any, n: int, names: tuple[str, str], fail: Any) -> tuple[np.ndarray, np.ndarray]:
+    lo = _vec(lb, n, names[0], fail, -np.inf)
+    hi = _vec(ub, n, names[1], fail, np.inf)
+    if np.any(lo == np.inf) or np.any(hi == -np.inf):
+        fail(f"{names[0]}/{names[1]}: expected lower < +inf and upper > -inf")
+    bad = np.nonzero(lo > hi)[0]
+    if bad.size:
+        i = int(bad[0])
+        fail(f"{names[0]} <= {names[1]}: expected, got {lo[i]:g} > {hi[i]:g} at entry {i}")
+    return lo, hi
+
+
+def _violation(expr: ca.SX, lo: np.ndarray, hi: np.ndarray) -> ca.SX:
+    rows = []
+    for i in range(expr.numel()):
+        term = ca.SX(0)
+        if math.isfinite(hi[i]):
+            term = term + ca.fmax(expr[i] - hi[i], 0)
+        if math.isfinite(lo[i]):
+            term = term + ca.fmax(lo[i] - expr[i], 0)
+        rows.append(term)
+    return ca.vertcat(*rows) if rows else ca.SX(0, 1)
+
+
+def check_spec(spec: Any, ctx: SymbolicContext, name: str) -> CheckedSpec:
+    """Validate what ``build(ctx)`` returned and lower its soft constraints (module doc).
+
+    Parameters
+    ----------
+    spec : object
+        The formulation's result (a :class:`ProblemSpec` when well-formed).
+    ctx : SymbolicContext
+        The context it was built from (its ``w``, ``p``).
+    name : str
+        How errors name the formulation, e.g. ``"formulation 'x' (module m)"``.
+
+    Returns
+    -------
+    CheckedSpec
+        The builder's pieces.
+
+    Raises
+    ------
+    ConfigError
+        One line, ``<name>: <what>: expected ...``.
+    """
+
+    def fail(msg: str) -> None:
+        raise ConfigError(name, msg)
+
+    if not isinstance(spec, ProblemSpec):
+        fail(f"build() returned {type(spec).__name__}, expected a ProblemSpec")
+    lay = ctx.layout
+    if spec.residual is None and spec.objective is None:
+        fail("gives neither a residual nor an objective")
+    slack = ca.SX(0, 1) if spec.slack is None else _sx(spec.slack, "slack", fail)
+    if spec.slack is not None and not (slack.is_column() and slack.is_valid_input()):
+        fail("slack: expected a column of symbols (ctx.slack(n))")
+    ns = slack.numel()
+    lbs, ubs = _pair(spec.lbs, spec.ubs, ns, ("lbs", "ubs"), fail)
+    lbw, ubw = _pair(spec.lbw, spec.ubw, lay.nw, ("lbw", "ubw"), fail)
+    r = None if spec.residual is None else ca.vec(_sx(spec.residual, "residual", fail))
+    g = ca.SX(0, 1) if spec.g is None else ca.vec(_sx(spec.g, "g", fail))
+    lbg, ubg = _pair(spec.lbg, spec.ubg, g.numel(), ("lbg", "ubg"), fail)
+    penalties = []
+    for i, sc in enumerate(spec.soft):
+        if not isinstance(sc, SoftConstraint):
+            fail(f"soft[{i}]: expected a SoftConstraint, got {type(sc).__name__}")
+        e = ca.vec(_sx(sc.expr, f"soft[{i}].expr", fail))
+        lo, hi = _pair(sc.lower, sc.upper, e.numel(), (f"soft[{i}].lower", f"soft[{i}].upper"), fail)
+        try:
+            rho = float(sc.weight)
+        except (TypeError, ValueError):
+            rho = math.nan
+        if not (math.isfinite(rho) and rho > 0):
+            fail(f"soft[{i}].weight: expected a finite number > 0, got {sc.weight!r}")
+        penalties.append(math.sqrt(rho) * _violation(e, lo, hi))
+    if spec.objective is None:
+        assert r is not None
+        r = ca.vertcat(r, *penalties)
+        f = ca.sumsqr(r)
+    else:
+        f = _sx(spec.objective, "objective", fail)
+        if f.numel() != 1:
+            fail(f"objective: expected a scalar, got {f.size1()}x{f.size2()}")
+        f = f + sum((ca.sumsqr(q) for q in penalties), ca.SX(0))
+    tol = spec.feasibility_tol
+    if tol is not None and not (isinstance(tol, int | float) and math.isfinite(tol) and tol >= 0):
+        fail(f"feasibility_tol: expected a finite number >= 0, got {tol!r}")
+    known = ca.vertcat(ctx.w, ctx.p, slack)
+    for what, expr in (("residual", r), ("objective", f), ("g", g)):
+        if expr is None:
+            continue
+        free = [str(v) for v in ca.symvar(expr) if not ca.depends_on(known, v)]
+        if free:
+            fail(f"{what}: expected symbols of ctx (w, p, slack) only, got free {', '.join(free[:3])}")
+    return CheckedSpec(r, f, g, lbg, ubg, lbw, ubw, slack, lbs, ubs, spec.objective is None)
