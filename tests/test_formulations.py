@@ -158,25 +158,41 @@ def test_entry_points_load_modules_and_skip_broken_ones(monkeypatch, tmp_path) -
 
 
 def test_the_docs_worked_example_runs() -> None:
-    """The ~30-line example of docs/formulations.md, executed from the docs themselves."""
+    """The example of docs/formulations.md, executed from the docs themselves: its objective
+    against a numpy restatement (UBS-20 + ρ‖G − G(k)‖² with G(k) from the w_prev block, not
+    wfix; + ‖σ‖² + 1e4 Σ max(|u| − σ − u_max, 0)²) at random points, the slack in every
+    sub-problem, and closed-loop runs with GN and IPOPT."""
     code = re.search(r"```python\n(.*?)```", DOCS.read_text(encoding="utf-8"), re.S).group(1)
-    assert 20 <= len(code.strip().splitlines()) <= 35
+    assert 20 <= len(code.strip().splitlines()) <= 40
+    assert "ctx.w_prev" in DOCS.read_text(encoding="utf-8") and "ctx.slack" in code
     try:
         mod = types.ModuleType("docs_example")  # dataclasses look their module up
         sys.modules[mod.__name__] = mod
         exec(compile(code, str(DOCS), "exec"), mod.__dict__)
         model = paper_plant().nominal()
-        prob = build_problem(model, 2, "proximal-g", {"rho": 2.0})
+        prob = build_problem(model, 2, "proximal-g", {"rho": 2.0, "u_max": 0.5})
         paper = build_problem(model, 2)
+        lay = prob.layout
         rng = np.random.default_rng(7)
-        data, w, p = _point(rng, prob.layout)
-        w_prev = rng.normal(size=prob.layout.nw)
-        p[prob.layout.p_slices()["wfix"]] = w_prev
-        sl = prob.layout.w_slices()["G"]
-        expect = float(paper.functions["objective"](w, p)) + 2.0 * ((w[sl] - w_prev[sl]) ** 2).sum()
-        assert float(prob.functions["objective"](w, p)) == pytest.approx(expect, rel=1e-12)
-        _, tr = _run({"formulation": "proximal-g", "init": "warm"}, steps=30)
-        assert tr.status == "ok"
+        for _ in range(5):
+            data, w, p = _point(rng, lay)
+            w_prev = rng.normal(size=lay.nw)  # differs from wfix (= w)
+            p = lay.pack_p(*data, w, w_prev=w_prev)
+            sigma = rng.uniform(0, 1, size=lay.nu)
+            sl = lay.w_slices()["G"]
+            u = _numpy_pieces(model, data, w, lay)["u"]
+            viol = np.maximum(np.abs(u) - sigma - 0.5, 0.0)
+            expect = (float(paper.functions["objective"](w, p)) + 2.0 * ((w[sl] - w_prev[sl]) ** 2).sum()
+                      + (sigma**2).sum() + 1e4 * (viol**2).sum())
+            full = prob.subproblems["full"]
+            assert full.nv == lay.nw + lay.nu and full.n_slack == lay.nu
+            v = np.concatenate([w, sigma])
+            assert float(full.functions["objective"](v, p)) == pytest.approx(expect, rel=1e-12)
+            assert np.array_equal(full.expand(v, p), w)
+            assert full.lbv[-lay.nu:].tolist() == [0.0] * lay.nu
+        for solver in ("gauss-newton", "ipopt"):
+            _, tr = _run({"formulation": "proximal-g", "init": "warm", "solver": solver}, steps=30)
+            assert tr.status == "ok", solver
     finally:
         FORMULATIONS.pop("proximal-g", None)
         sys.modules.pop("docs_example", None)

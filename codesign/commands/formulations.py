@@ -36,6 +36,7 @@ def solver_support(problem) -> dict[str, str]:  # noqa: ANN001 - a CoDesignProbl
 
 
 def main(args: argparse.Namespace) -> int:
+    from codesign.errors import CodesignError
     from codesign.formulation import available_formulations
     from codesign.params import params_doc
     from codesign.problem import build_problem
@@ -46,9 +47,13 @@ def main(args: argparse.Namespace) -> int:
         print(f"{name}: {spec.description}")
         for key, default, doc in params_doc(spec.config):
             print(f"    {key} = {default!r}  {doc}")
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            problem = build_problem(model, 2, name)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                problem = build_problem(model, 2, name)
+        except CodesignError as exc:  # a broken plug-in is listed with its error, not a crash
+            print(f"    error: {exc}")
+            continue
         support = solver_support(problem)
         print("    solvers: " + "; ".join(f"{s} ({how})" for s, how in support.items()))
     return 0

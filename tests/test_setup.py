@@ -1,0 +1,217 @@
+"""The one IMSMC set-up (codesign.imsmc_setup) shared by the Python and the compiled loop, the
+μ0 rule / compensator deviation / surface written once for numpy and CasADi, ctx.w_prev and
+slacks in both loops, and the validation of what a formulation plug-in returns (issue 16)."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+from conftest import PAPER_X0, paper_plant
+
+from codesign import compiled as cm
+from codesign.cli import main as cli_main
+from codesign.context import Layout
+from codesign.controllers import make_controller
+from codesign.errors import ConfigError
+from codesign.formulation import FORMULATIONS, register_formulation
+from codesign.imsmc_setup import ImsmcConfig, ImsmcSetup, sliding_variable
+from codesign.params import parse_params
+from codesign.problem import ProblemSpec, SoftConstraint, build_problem
+from codesign.reaching import clip_mu0, deviation, mu0_out_of_range, sgn
+from codesign.simulate import simulate
+
+# --- clip, deviation, surface: numpy, DM and SX against a plain restatement -------------------
+
+
+def _plain_clip(m: float) -> float:
+    return 0.99 if m >= 1.0 else (0.01 if m <= 0.0 else m)
+
+
+def _eval_sx(fn, *args):  # noqa: ANN001, ANN002, ANN202
+    """fn on SX symbols, turned into a Function and evaluated at args (numpy vectors)."""
+    syms = [ca.SX.sym(f"a{i}", np.size(a)) for i, a in enumerate(args)]
+    return np.asarray(ca.Function("f", syms, [fn(*syms)])(*args)).ravel()
+
+
+MUS = [-1.0, 0.0, 1e-300, 0.3, 0.99, 1.0, 2.5]
+
+
+def test_clip_mu0_on_numbers_numpy_dm_sx() -> None:
+    for m in MUS:
+        ref = _plain_clip(m)
+        assert clip_mu0(m) == ref and isinstance(clip_mu0(m), float)
+        assert float(clip_mu0(ca.DM(m))) == ref
+        assert _eval_sx(clip_mu0, np.array([m]))[0] == ref
+        assert bool(mu0_out_of_range(m)) == (ref != m)
+        assert bool(float(mu0_out_of_range(ca.DM(m)))) == (ref != m)
+        assert bool(_eval_sx(lambda x: mu0_out_of_range(x), np.array([m]))[0]) == (ref != m)
+    assert clip_mu0(np.array(MUS)).tolist() == [_plain_clip(m) for m in MUS]
+
+
+def test_deviation_and_sgn_on_numpy_dm_sx() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        s_now, s_prev = rng.normal(size=2), rng.normal(size=2)
+        s_prev[0] = 0.0 if rng.uniform() < 0.3 else s_prev[0]  # sgn 0 = −1
+        mu, xi = rng.uniform(0.01, 0.99), rng.uniform(0.001, 0.1)
+        plain = np.array([a - ((1 - mu) * b - xi * (1.0 if b > 0 else -1.0))
+                          for a, b in zip(s_now, s_prev, strict=True)])
+        assert np.array_equal(deviation(s_now, s_prev, mu, xi), plain)
+        assert np.array_equal(np.asarray(deviation(ca.DM(s_now), ca.DM(s_prev), mu, xi)).ravel(), plain)
+        got = _eval_sx(lambda a, b, m: deviation(a, b, m, xi), s_now, s_prev, np.array([mu]))
+        assert np.array_equal(got, plain)
+        assert np.array_equal(_eval_sx(sgn, s_prev), np.where(s_prev > 0, 1.0, -1.0))
+
+
+def test_sliding_variable_on_numpy_dm_sx() -> None:
+    rng = np.random.default_rng(4)
+    lay = Layout(nx=5, nu=2, N=2)
+    T = np.linalg.qr(rng.normal(size=(5, 5)))[0]
+    for _ in range(5):
+        w, x = rng.normal(size=lay.nw), rng.normal(size=5)
+        G = w[lay.w_slices()["G"]].reshape(2, 3, order="F")
+        plain = np.hstack([G, np.eye(2)]) @ T @ x  # s = [G I] T x
+        np.testing.assert_allclose(sliding_variable(w, x, lay, T), plain, rtol=1e-13, atol=1e-13)
+        got_dm = np.asarray(sliding_variable(ca.DM(w), ca.DM(x), lay, T)).ravel()
+        np.testing.assert_allclose(got_dm, plain, rtol=1e-13, atol=1e-13)
+        got_sx = _eval_sx(lambda a, b: sliding_variable(a, b, lay, T), w, x)
+        np.testing.assert_allclose(got_sx, plain, rtol=1e-13, atol=1e-13)
+
+
+# --- one set-up, both loops --------------------------------------------------------------------
+
+
+def test_both_loops_consume_one_setup() -> None:
+    model = paper_plant().nominal()
+    cfg = parse_params(ImsmcConfig, {"formulation": "paper-mu-bounds"}, prefix="imsmc")
+    setup = ImsmcSetup.build(model, cfg)
+    assert setup.subproblem_names == ("full", "L") and not setup.clips
+    ctrl = make_controller("imsmc", {"formulation": "paper-mu-bounds"}, model)
+    law = cm.CompiledImsmc(model, cfg, 10, codegen=False)
+    for other in (ctrl.setup, law.setup):
+        assert np.array_equal(other.G0, setup.G0) and np.array_equal(other.w0, setup.w0)
+        assert other.solver_options == setup.solver_options
+        assert other.subproblem_names == setup.subproblem_names
+    assert tuple(ctrl.solvers) == tuple(law.solves) == setup.subproblem_names
+
+
+@pytest.fixture
+def prox_slack():  # noqa: ANN201
+    """A formulation that reads ctx.w_prev (G(k)) and has a slack and a soft constraint."""
+
+    @register_formulation("test-prox-slack")
+    def build(ctx):  # noqa: ANN001, ANN202
+        sig = ctx.slack(1, "sig")
+        rows = ca.vertcat(ctx.r_paper, 0.5 * (ca.vec(ctx.G) - ca.vec(ctx.G_prev)), sig)
+        return ProblemSpec(residual=rows, slack=sig, lbs=0.0,
+                           soft=(SoftConstraint(ctx.u - sig, upper=20.0, weight=10.0),))
+
+    yield "test-prox-slack"
+    FORMULATIONS.pop("test-prox-slack", None)
+
+
+@pytest.mark.parametrize("solver", ["gauss-newton", "lm"])
+def test_python_and_compiled_loops_agree_with_w_prev_and_slack(prox_slack: str, solver: str) -> None:
+    """Fixed iteration count in both loops: same trajectory (1e-9) and summary counters with a
+    formulation that depends on w_prev and has a slack, so both loops must fill the w_prev
+    block and carry the slack the same way."""
+    plant = paper_plant(2.0)
+    params = {"solver": solver, "formulation": prox_slack, "init": "warm",
+              "solver_options": {"fixed_iters": 4}}
+    ctrl = make_controller("imsmc", params, plant.nominal())
+    tr = simulate(plant, ctrl, PAPER_X0, 120)
+    law = cm.CompiledImsmc(plant.nominal(), parse_params(ImsmcConfig, params, prefix="imsmc"),
+                           120, codegen=False)
+    run = law.run(plant, PAPER_X0)
+    assert run.status == tr.status
+    np.testing.assert_allclose(run.x, tr.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(run.u, tr.u, rtol=0, atol=1e-9)
+    summary = law.summary(run)
+    for key in ("fallback_steps", "in_band_steps", "mu0_clipped_steps", "resolve_steps",
+                "solver_iterations", "status_counts"):
+        assert summary[key] == tr.summary[key], key
+    assert summary["max_G_norm"] == pytest.approx(tr.summary["max_G_norm"], rel=1e-9)
+    assert summary["final_G"] == pytest.approx(tr.summary["final_G"], rel=1e-9)
+    assert summary["resolve_steps"] > 0  # the LG re-solve ran, with wfix ≠ w_prev
+
+
+def test_w_prev_stays_the_previous_solution_through_the_resolve(prox_slack: str) -> None:
+    """Python loop: during the LG re-solve the wprev block still holds w(k−1), while wfix
+    holds the clipped full solution."""
+    plant = paper_plant(2.0)
+    ctrl = make_controller("imsmc", {"formulation": prox_slack, "resolve": "always"}, plant.nominal())
+    lay, seen = ctrl.layout, []
+    ps = lay.p_slices()
+    solve = ctrl.solvers["LG"].solve
+
+    def spy(v0, p):  # noqa: ANN001, ANN202
+        seen.append((p[ps["wfix"]].copy(), p[ps["wprev"]].copy(), ctrl._w.copy()))
+        return solve(v0, p)
+
+    ctrl.solvers["LG"].solve = spy
+    simulate(plant, ctrl, PAPER_X0, 30)
+    assert seen
+    for wfix, wprev, w_before in seen:
+        assert np.array_equal(wprev, w_before)
+    assert any(not np.array_equal(wfix, wprev) for wfix, wprev, _ in seen)
+
+
+# --- plug-in spec validation (issue 16) --------------------------------------------------------
+
+BAD = {
+    "test-bad-none": (lambda ctx: None, "returned NoneType, expected a ProblemSpec"),
+    "test-bad-raises": (lambda ctx: 1 / 0, "build() raised ZeroDivisionError"),
+    "test-bad-lbw": (lambda ctx: ProblemSpec(residual=ctx.r_paper, lbw=[0.0, 1.0]),
+                     "lbw: expected 4 entries, got 2"),
+    "test-bad-order": (lambda ctx: ProblemSpec(residual=ctx.r_paper, lbw=np.ones(4), ubw=np.zeros(4)),
+                       "lbw <= ubw: expected, got 1 > 0"),
+    "test-bad-nan": (lambda ctx: ProblemSpec(residual=ctx.r_paper, g=ctx.u, ubg=float("nan")),
+                     "ubg: expected numbers, got NaN"),
+    "test-bad-free": (lambda ctx: ProblemSpec(residual=ctx.r_paper + ca.SX.sym("y")),
+                      "expected symbols of ctx (w, p, slack) only, got free y"),
+    "test-bad-vector": (lambda ctx: ProblemSpec(objective=ctx.r_paper), "objective: expected a scalar"),
+    "test-bad-type": (lambda ctx: ProblemSpec(residual="r"), "residual: expected a CasADi SX"),
+    "test-bad-weight": (lambda ctx: ProblemSpec(residual=ctx.r_paper, soft=(SoftConstraint(ctx.u, weight=-1),)),
+                        "soft[0].weight: expected a finite number > 0"),
+    "test-bad-ginf": (lambda ctx: ProblemSpec(residual=ctx.r_paper, g=ctx.u, lbg=float("inf")),
+                      "lbg/ubg: expected lower < +inf"),
+}
+
+
+@pytest.fixture
+def bad_plugins():  # noqa: ANN201
+    for name, (fn, _) in BAD.items():
+        register_formulation(name, description="a broken plug-in")(fn)
+    yield BAD
+    for name in BAD:
+        FORMULATIONS.pop(name, None)
+
+
+def test_bad_specs_are_one_line_errors_naming_the_plugin(bad_plugins) -> None:  # noqa: ANN001
+    model = paper_plant().nominal()
+    for name, (_, msg) in bad_plugins.items():
+        with pytest.raises(ConfigError) as err:
+            build_problem(model, 2, name)
+        text = str(err.value)
+        assert "\n" not in text and f"formulation {name!r}" in text and msg in text, text
+        assert __name__ in text  # the module that provided it
+
+
+@pytest.mark.parametrize("name", list(BAD))
+def test_bad_spec_from_the_cli_exits_2_without_traceback(bad_plugins, name, tmp_path, capsys) -> None:  # noqa: ANN001
+    rc = cli_main(["run", "example1-case1", "--controllers", "imsmc", "--set", "steps=5",
+                   "--set", f"imsmc.formulation={name}", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err.startswith("codesign: error: ") and f"formulation {name!r}" in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_formulations_command_lists_broken_plugins(bad_plugins, capsys) -> None:  # noqa: ANN001
+    assert cli_main(["formulations"]) == 0
+    out = capsys.readouterr().out
+    for name, (_, msg) in bad_plugins.items():
+        block = out.split(f"{name}: ", 1)[1].split("\n")
+        assert block[0] == "a broken plug-in" and block[1].strip().startswith("error: ") and msg in block[1]
+    assert "paper: " in out and "solvers: " in out  # the good ones are still listed
