@@ -33,8 +33,9 @@ compiler (``$CC`` or ``cc``/``gcc``, ``-O2 -shared -fPIC``) into ``$CODESIGN_CAC
 without a compiler it returns the Function unchanged (CasADi's virtual machine). Nothing is
 downloaded.
 
-Sweeps: :func:`codesign.sweep.compiled_engine.run_batch` is the ``--engine compiled`` contract
-of :mod:`codesign.sweep`, built on this module (the import runs sweep → compiled only).
+Set-up (problem, G(0), sub-problems, options), surface, deviation, μ0 rule and summary are the
+Python loop's own (:mod:`codesign.imsmc_setup`, :mod:`codesign.reaching`). Sweeps:
+:func:`codesign.sweep.compiled_engine.run_batch` (``--engine compiled``) builds on this module.
 """
 
 from __future__ import annotations
@@ -184,9 +185,7 @@ class UnrolledSolve:
         """The first iterate: ``w``'s free entries (``warm``) or zero, slacks 0
         (:meth:`codesign.problem.SubProblem.restrict`)."""
         sub = self.sub
-        if not warm:
-            return ca.MX.zeros(sub.nv)
-        v = w[sub.free.tolist()]
+        v = w[sub.free.tolist()] if warm else ca.MX.zeros(sub.free.size)
         return ca.vertcat(v, ca.MX.zeros(sub.n_slack)) if sub.n_slack else v
 
     def project(self, v: ca.MX) -> ca.MX:
@@ -481,10 +480,8 @@ class CompiledImsmc:
         }
         G = t["G"]
         final_w = np.concatenate([t["L"][-1], G[-1], t["mu0"][-1:]]) if len(G) else self.w0
-        counts = {
-            "fallback_steps": t["fallback"].sum(), "in_band_steps": t["in_band"].sum(),
-            "mu0_clipped_steps": t["clipped"].sum(), "resolve_steps": t["resolved"].sum(),
-        }
+        counts = {"fallback_steps": t["fallback"].sum(), "in_band_steps": t["in_band"].sum(),
+                  "mu0_clipped_steps": t["clipped"].sum(), "resolve_steps": t["resolved"].sum()}
         return imsmc_summary(
             self.layout, final_w, counts, counts_by_status, int(t["iters"].sum()),
             float(np.abs(G).max()) if G.size else 0.0,

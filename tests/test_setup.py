@@ -59,7 +59,7 @@ def test_deviation_and_sgn_on_numpy_dm_sx() -> None:
                           for a, b in zip(s_now, s_prev, strict=True)])
         assert np.array_equal(deviation(s_now, s_prev, mu, xi), plain)
         assert np.array_equal(np.asarray(deviation(ca.DM(s_now), ca.DM(s_prev), mu, xi)).ravel(), plain)
-        got = _eval_sx(lambda a, b, m: deviation(a, b, m, xi), s_now, s_prev, np.array([mu]))
+        got = _eval_sx(lambda a, b, m, x=xi: deviation(a, b, m, x), s_now, s_prev, np.array([mu]))
         assert np.array_equal(got, plain)
         assert np.array_equal(_eval_sx(sgn, s_prev), np.where(s_prev > 0, 1.0, -1.0))
 
@@ -113,9 +113,9 @@ def prox_slack():  # noqa: ANN201
 
 @pytest.mark.parametrize("delta", [0.8, 2.0])
 def test_python_and_compiled_loops_agree_with_w_prev_and_slack(prox_slack: str, delta: float) -> None:
-    """Fixed iteration count in both loops: same trajectory (1e-11 relative over 60 steps, 1e-7 over 120) and summary counters with a
-    formulation that depends on w_prev and has a slack, so both loops must fill the w_prev
-    block and carry the slack the same way. (LM: Gauss-Newton's backtracking on this
+    """Fixed iteration count in both loops: same trajectory (1e-11 relative over 60 steps,
+    1e-7 over 120) and summary counters with a formulation that depends on w_prev and has a
+    slack, so both loops must fill the w_prev block and carry the slack the same way. (LM: Gauss-Newton's backtracking on this
     rank-deficient, kinked problem amplifies the two evaluators' round-off.)"""
     plant = paper_plant(delta)
     params = {"solver": "lm", "formulation": prox_slack, "init": "zero",
@@ -154,7 +154,7 @@ def test_w_prev_stays_the_previous_solution_through_the_resolve(prox_slack: str)
     ctrl.solvers["LG"].solve = spy
     simulate(plant, ctrl, PAPER_X0, 30)
     assert seen
-    for wfix, wprev, w_before in seen:
+    for _, wprev, w_before in seen:
         assert np.array_equal(wprev, w_before)
     assert any(not np.array_equal(wfix, wprev) for wfix, wprev, _ in seen)
 
