@@ -28,7 +28,7 @@ import numpy as np
 from codesign.context import SymbolicContext
 from codesign.errors import ConfigError
 
-__all__ = ["CheckedSpec", "ProblemSpec", "SoftConstraint", "check_spec"]
+__all__ = ["CheckedSpec", "ProblemSpec", "SoftConstraint", "check_spec", "violation_rows"]
 
 
 @dataclass(frozen=True)
@@ -139,15 +139,31 @@ def _pair(lb: Any, ub: Any, n: int, names: tuple[str, str], fail: Any) -> tuple[
     return lo, hi
 
 
-def _violation(expr: ca.SX, lo: np.ndarray, hi: np.ndarray) -> ca.SX:
+def violation_rows(expr: ca.SX, lo: np.ndarray, hi: np.ndarray, scale: float = 1.0) -> ca.SX:
+    """``scale · max(expr − hi, 0)`` and ``scale · max(lo − expr, 0)`` per finite side, entry
+    by entry: the quadratic penalty ``scale²‖violation‖²`` as residual rows (soft constraints
+    here; hard constraints in the Gauss-Newton/LM penalty fallback).
+
+    Parameters
+    ----------
+    expr : casadi.SX
+        The constrained expression (a column).
+    lo, hi : numpy.ndarray
+        Its bounds (``±inf``: no side).
+    scale : float
+        ``√ρ``.
+
+    Returns
+    -------
+    casadi.SX
+        The rows (0 × 1 when no side is finite).
+    """
     rows = []
     for i in range(expr.numel()):
-        term = ca.SX(0)
         if math.isfinite(hi[i]):
-            term = term + ca.fmax(expr[i] - hi[i], 0)
+            rows.append(scale * ca.fmax(expr[i] - hi[i], 0))
         if math.isfinite(lo[i]):
-            term = term + ca.fmax(lo[i] - expr[i], 0)
-        rows.append(term)
+            rows.append(scale * ca.fmax(lo[i] - expr[i], 0))
     return ca.vertcat(*rows) if rows else ca.SX(0, 1)
 
 
@@ -203,7 +219,7 @@ def check_spec(spec: Any, ctx: SymbolicContext, name: str) -> CheckedSpec:
             rho = math.nan
         if not (math.isfinite(rho) and rho > 0):
             fail(f"soft[{i}].weight: expected a finite number > 0, got {sc.weight!r}")
-        penalties.append(math.sqrt(rho) * _violation(e, lo, hi))
+        penalties.append(violation_rows(e, lo, hi, math.sqrt(rho)))
     if spec.objective is None:
         assert r is not None
         r = ca.vertcat(r, *penalties)

@@ -219,3 +219,32 @@ def test_formulations_command_lists_broken_plugins(bad_plugins, capsys) -> None:
         block = out.split(f"{name}: ", 1)[1].split("\n")
         assert block[0] == "a broken plug-in" and block[1].strip().startswith("error: ") and msg in block[1]
     assert "paper: " in out and "solvers: " in out  # the good ones are still listed
+
+
+def test_soft_input_limit_is_the_gauss_newton_penalty_for_every_solver() -> None:
+    """input-limited kind=soft, weight ρ: its residual equals the hard constraint's
+    Gauss-Newton penalty residual with penalty ρ (the solvers' fallback), at random points;
+    the Gauss-Newton closed loops are then the same, and IPOPT takes the soft one as least squares."""
+    from codesign.solvers.common import penalty_residual
+
+    model = paper_plant().nominal()
+    hard = build_problem(model, 2, "input-limited", {"u_max": 5.0})
+    soft = build_problem(model, 2, "input-limited", {"u_max": 5.0, "kind": "soft", "weight": 1e3})
+    sub_h, sub_s = hard.subproblems["full"], soft.subproblems["full"]
+    assert not sub_s.has_constraints and sub_s.least_squares
+    f_h = ca.Function("h", [sub_h.v, sub_h.p], [penalty_residual(sub_h, 1e3)])
+    f_s = ca.Function("s", [sub_s.v, sub_s.p], [sub_s.residual])
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        v, p = rng.normal(size=sub_h.nv) * 3, rng.normal(size=hard.layout.np) * 3
+        assert np.array_equal(np.asarray(f_h(v, p)), np.asarray(f_s(v, p)))
+    plant = paper_plant()
+    runs = []
+    for fp in ({"u_max": 40.0}, {"u_max": 40.0, "kind": "soft", "weight": 1e6}):
+        ctrl = make_controller("imsmc", {"formulation": "input-limited", "formulation_params": fp},
+                               plant.nominal())
+        runs.append(simulate(plant, ctrl, PAPER_X0, 60))
+    np.testing.assert_array_equal(runs[0].x, runs[1].x)
+    ctrl = make_controller("imsmc", {"formulation": "input-limited", "solver": "ipopt",
+                                     "formulation_params": {"kind": "soft", "weight": 1e2}}, plant.nominal())
+    assert ctrl.params()["solver_handling"]["full"] == {"least-squares": "native"}

@@ -12,20 +12,16 @@ import numpy as np
 from codesign.errors import SolverError
 from codesign.problem import FastFunction, SubProblem
 from codesign.solvers import SolveResult
+from codesign.spec import violation_rows
 
 __all__ = ["LeastSquares", "NlpSolver", "penalty_residual"]
 
 
 def penalty_residual(sub: SubProblem, rho: float) -> ca.SX:
     """``[r; √ρ max(g − ubg, 0); √ρ max(lbg − g, 0)]`` over the finite bounds of ``g``: the
-    quadratic penalty ``ρ‖violation‖²`` added to ``‖r‖²`` as extra residual rows."""
-    rows = [sub.residual]
-    for i in range(sub.g.numel()):
-        if math.isfinite(sub.ubg[i]):
-            rows.append(math.sqrt(rho) * ca.fmax(sub.g[i] - sub.ubg[i], 0))
-        if math.isfinite(sub.lbg[i]):
-            rows.append(math.sqrt(rho) * ca.fmax(sub.lbg[i] - sub.g[i], 0))
-    return ca.vertcat(*rows)
+    quadratic penalty ``ρ‖violation‖²`` added to ``‖r‖²`` as extra residual rows
+    (:func:`codesign.spec.violation_rows`, the same rows soft constraints become)."""
+    return ca.vertcat(sub.residual, violation_rows(sub.g, sub.lbg, sub.ubg, math.sqrt(rho)))
 
 
 class LeastSquares:
