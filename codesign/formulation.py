@@ -1,13 +1,18 @@
 """Formulations of the per-step co-design problem: a protocol and a registry by name.
 
-A formulation turns the symbolic context of one step (:class:`codesign.problem.SymbolicContext`:
-decision variables, data window, plant matrices, helper expressions) into a
-:class:`codesign.problem.ProblemSpec` (residual and/or objective, constraints, bounds).
+A formulation turns the symbolic context of one step (:class:`codesign.context.SymbolicContext`:
+decision variables, data window, the previous solution, plant matrices, helper expressions)
+into a :class:`codesign.spec.ProblemSpec` (residual and/or objective, constraints, bounds,
+slacks, soft constraints): ``build(ctx: SymbolicContext) -> ProblemSpec``. What it returns is
+validated before any run (:func:`codesign.spec.check_spec`; errors name the formulation and its
+module).
 
 Built-ins are the modules of the top-level package ``formulations/``; third-party packages
 add theirs through the entry-point group ``codesign.formulations`` (the entry point loads a
 module that calls :func:`register_formulation`, or a :class:`FormulationSpec`); an entry point
-that fails to load is skipped with a warning naming it. A new formulation is one small module:
+that fails to load is skipped with a warning naming it. Studies and the CLI use the
+*registered* name (``imsmc.formulation``), never the entry point's own name, which only
+says which module to import. A new formulation is one small module:
 docs/formulations.md has a worked example (a proximal term on the previous step's w), which
 tests/test_formulations.py executes from the docs so that it cannot rot.
 
@@ -24,8 +29,10 @@ from dataclasses import dataclass
 from importlib import metadata
 from typing import Any, Protocol, runtime_checkable
 
+from codesign.context import SymbolicContext
 from codesign.errors import ConfigError
 from codesign.params import parse_params
+from codesign.spec import ProblemSpec
 
 __all__ = [
     "ENTRY_POINT_GROUP",
@@ -54,7 +61,7 @@ class Formulation(Protocol):
     config: type
     description: str
 
-    def build(self, ctx: Any) -> Any: ...
+    def build(self, ctx: SymbolicContext) -> ProblemSpec: ...
 
 
 @dataclass(frozen=True)
@@ -64,21 +71,22 @@ class FormulationSpec:
 
     name: str
     config: type
-    build: Callable[[Any], Any]
+    build: Callable[[SymbolicContext], ProblemSpec]
     description: str
     provenance: str = ""
 
 
 FORMULATIONS: dict[str, FormulationSpec] = {}
+Builder = Callable[[SymbolicContext], ProblemSpec]
 _loaded = False
 
 
 def register_formulation(
     name: str, config: type = NoParams, description: str = "", provenance: str = ""
-) -> Callable[[Callable[[Any], Any]], Callable[[Any], Any]]:
+) -> Callable[[Builder], Builder]:
     """Decorator: register ``build(ctx) -> ProblemSpec`` under ``name``."""
 
-    def deco(build: Callable[[Any], Any]) -> Callable[[Any], Any]:
+    def deco(build: Builder) -> Builder:
         FORMULATIONS[name] = FormulationSpec(
             name, config, build, description or (build.__doc__ or "").strip(), provenance
         )
