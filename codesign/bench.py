@@ -168,7 +168,7 @@ def _has_cc() -> bool:
 
 def _compiled_law(study: Any, iters: int, steps: int | None = None, **kw: Any) -> Any:
     from codesign.compiled import CompiledImsmc
-    from codesign.controllers.imsmc import ImsmcConfig
+    from codesign.imsmc_setup import ImsmcConfig
     from codesign.params import parse_params
 
     cfg = parse_params(ImsmcConfig, {"solver": "gauss-newton",

@@ -19,7 +19,9 @@ stall, or a point outside a formulation's hard constraints: ``infeasible``) is r
 summary counts it. With ``diagnostics`` on, each step also records the well-posedness
 diagnostics of :mod:`codesign.diagnostics` (``jac_rank``, ``jac_cond``, ``G_norm``,
 ``unattained``, ``ill_posed``). Problem, Functions and solver objects are built
-once, in the constructor.
+once, in the constructor, from the set-up the compiled loop shares
+(:class:`codesign.imsmc_setup.ImsmcSetup`; surface, μ0 rule, deviation and summary there and
+in :mod:`codesign.reaching`).
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ from codesign.formulation import formulation_spec
 from codesign.imsmc_setup import COUNT_KEYS, ImsmcConfig, ImsmcSetup, imsmc_summary, sliding_variable
 from codesign.plant import NominalModel
 from codesign.problem import CoDesignProblem, FastFunction
-from codesign.reaching import AccumulatedCompensator, clip_mu0
+from codesign.reaching import AccumulatedCompensator, clip_mu0, mu0_out_of_range
 from codesign.solvers import SolveResult, make_solver
 
 __all__ = ["DIAG_COLUMNS", "ImsmcConfig", "ImsmcController", "clip_mu0"]
@@ -168,10 +170,10 @@ class ImsmcController:
             if w is not None:
                 mu_raw = float(w[self._i_mu])
                 if self.clips:
-                    mu = clip_mu0(mu_raw)
-                    if mu != mu_raw:
+                    mu, clipped = clip_mu0(mu_raw), mu0_out_of_range(mu_raw)
+                    if clipped:
                         self._counts["mu0_clipped_steps"] += 1
-                    if mu != mu_raw or cfg.resolve == "always":
+                    if clipped or cfg.resolve == "always":
                         self._counts["resolve_steps"] += 1
                         w[self._i_mu] = mu
                         p[self._sl_w] = w

@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 
 from codesign.compiled import COMPILED_SOLVERS, CompiledImsmc, disturbance_sequence
-from codesign.controllers.imsmc import ImsmcConfig
 from codesign.errors import CodesignError
+from codesign.imsmc_setup import ImsmcConfig
 from codesign.metrics import compute_metrics
 from codesign.params import parse_params
 from codesign.plant import DisturbanceWindow, Plant, as_matrix
