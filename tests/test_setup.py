@@ -210,6 +210,7 @@ def test_bad_spec_from_the_cli_exits_2_without_traceback(bad_plugins, name, tmp_
     errors = [ln for ln in err.splitlines() if ln.startswith("codesign: error: ")]
     assert len(errors) == 1 and f"formulation {name!r}" in errors[0] and BAD[name][1] in errors[0]
     assert "Traceback" not in err and err.strip().splitlines()[-1] == errors[0]
+    assert not (tmp_path / "o").exists()  # refused before anything is written
 
 
 def test_formulations_command_lists_broken_plugins(bad_plugins, capsys) -> None:  # noqa: ANN001
