@@ -249,3 +249,29 @@ def test_soft_input_limit_is_the_gauss_newton_penalty_for_every_solver() -> None
     ctrl = make_controller("imsmc", {"formulation": "input-limited", "solver": "ipopt",
                                      "formulation_params": {"kind": "soft", "weight": 1e2}}, plant.nominal())
     assert ctrl.params()["solver_handling"]["full"] == {"least-squares": "native"}
+
+
+def test_context_helpers_are_lazy_and_every_field_is_documented() -> None:
+    """make_context builds no helper until a formulation asks for it; every public field of
+    SymbolicContext has a docstring and a row in docs/formulations.md's context table."""
+    import dataclasses
+    import functools
+    import inspect
+    from pathlib import Path
+
+    from codesign.context import SymbolicContext, make_context
+
+    ctx = make_context(paper_plant().nominal(), 2)
+    assert "Gbar" not in vars(ctx) and "r_paper" not in vars(ctx)
+    _ = ctx.r_paper
+    assert "Gbar" in vars(ctx) and "u" not in vars(ctx)
+    docs = (Path(__file__).resolve().parent.parent / "docs" / "formulations.md").read_text(encoding="utf-8")
+    table = docs.split("**The context**", 1)[1].split("**The spec**", 1)[0]
+    names = [f.name for f in dataclasses.fields(SymbolicContext)]
+    for name, obj in inspect.getmembers(SymbolicContext):
+        if isinstance(obj, functools.cached_property | property):
+            assert obj.__doc__, name
+            names.append(name)
+    names += ["slack"]
+    for name in names:
+        assert f"`{name}`" in table or f"`ctx.{name}(" in table, name
