@@ -1,14 +1,17 @@
 """Formulations of the per-step co-design problem: a protocol and a registry by name.
 
-A formulation turns the symbolic context of one step (:class:`codesign.problem.SymbolicContext`:
-decision variables, data window, plant matrices, helper expressions) into a
-:class:`codesign.problem.ProblemSpec` (residual and/or objective, constraints, bounds).
+A formulation turns the symbolic context of one step (:class:`codesign.context.SymbolicContext`:
+decision variables, data window, the previous solution, plant matrices, helper expressions)
+into a :class:`codesign.spec.ProblemSpec` (residual and/or objective, constraints, bounds,
+slacks, soft constraints): ``build(ctx: SymbolicContext) -> ProblemSpec``. What it returns is
+validated before any run (:func:`codesign.spec.check_spec`; errors name the formulation and its
+module).
 
 The registry is a :class:`codesign.registry.Registry`: built-ins are the modules of the
 top-level package ``formulations/``; third-party packages add theirs through the entry-point
 group ``codesign.formulations`` (the entry point loads a module that calls
 :func:`register_formulation`, or a :class:`FormulationSpec`), under the same name as the one
-they register. A name clash with a built-in is refused unless the plug-in passes
+they register; studies and the CLI use the *registered* name (``imsmc.formulation``). A name clash with a built-in is refused unless the plug-in passes
 ``replace=True``; an entry point that fails to load is skipped with a one-line warning naming
 it. A new formulation is one small module: docs/formulations.md has a worked example (a
 proximal term on the previous step's w), which tests/test_formulations.py executes from the
@@ -23,8 +26,10 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
+from codesign.context import SymbolicContext
 from codesign.params import parse_params
 from codesign.registry import Registry
+from codesign.spec import ProblemSpec
 
 __all__ = [
     "ENTRY_POINT_GROUP",
@@ -53,7 +58,7 @@ class Formulation(Protocol):
     config: type
     description: str
 
-    def build(self, ctx: Any) -> Any: ...
+    def build(self, ctx: SymbolicContext) -> ProblemSpec: ...
 
 
 @dataclass(frozen=True)
@@ -63,10 +68,12 @@ class FormulationSpec:
 
     name: str
     config: type
-    build: Callable[[Any], Any]
+    build: Callable[[SymbolicContext], ProblemSpec]
     description: str
     provenance: str = ""
 
+
+Builder = Callable[[SymbolicContext], ProblemSpec]
 
 FORMULATIONS: Registry[FormulationSpec] = Registry(
     "formulation", FormulationSpec, ENTRY_POINT_GROUP, builtin=("formulations",), field="imsmc.formulation"
@@ -75,7 +82,7 @@ FORMULATIONS: Registry[FormulationSpec] = Registry(
 
 def register_formulation(
     name: str, config: type = NoParams, description: str = "", provenance: str = "", replace: bool = False
-) -> Callable[[Callable[[Any], Any]], Callable[[Any], Any]]:
+) -> Callable[[Builder], Builder]:
     """Decorator: register ``build(ctx) -> ProblemSpec`` under ``name``.
 
     Parameters
