@@ -13,9 +13,9 @@ group ``codesign.formulations`` (the entry point loads a module that calls
 :func:`register_formulation`, or a :class:`FormulationSpec`), under the same name as the one
 they register; studies and the CLI use the *registered* name (``imsmc.formulation``). A name
 clash with a built-in is refused unless the plug-in passes ``replace=True``; an entry point
-that fails to load is skipped with a one-line warning naming it. A new formulation is one small module: docs/formulations.md has a worked example (a
-proximal term on the previous step's w), which tests/test_formulations.py executes from the
-docs so that it cannot rot.
+that fails to load is skipped with a one-line warning naming it. A new formulation is one
+small module: docs/formulations.md has a worked example (a proximal term on the previous
+step's w), which tests/test_formulations.py executes from the docs so that it cannot rot.
 
 Its parameters come from the study table ``[imsmc.formulation_params]``.
 """
