@@ -218,7 +218,8 @@ def test_formulations_command_lists_broken_plugins(bad_plugins, capsys) -> None:
     out = capsys.readouterr().out
     for name, (_, msg) in bad_plugins.items():
         block = out.split(f"{name}: ", 1)[1].split("\n")
-        assert block[0] == "a broken plug-in" and block[1].strip().startswith("error: ") and msg in block[1]
+        assert block[0] == "a broken plug-in" and block[1].strip().startswith("module: ")
+        assert block[2].strip().startswith("error: ") and msg in block[2]
     assert "paper: " in out and "solvers: " in out  # the good ones are still listed
 
 
