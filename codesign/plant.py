@@ -149,25 +149,77 @@ class Plant:
     E: np.ndarray
     delta: np.ndarray
     disturbance: tuple[DisturbanceWindow, ...] = field(default=())
+    #: the sample time a continuous-time plant was discretised with (None: given in discrete time)
+    dt: float | None = None
 
     @classmethod
     def from_data(
         cls,
         A: Any,
-        B: Any,
+        B: Any | None = None,
         D: Any | None = None,
         E: Any | None = None,
         delta: Any = 0.0,
         disturbance: Sequence[DisturbanceWindow | dict[str, Any]] = (),
         prefix: str = "plant",
         warn: bool = True,
+        dt: float | None = None,
+        continuous: bool | None = None,
     ) -> Plant:
-        """Validate and build; every error names ``prefix.<field>``.
+        """Validate and build a plant; every error names ``prefix.<field>``.
 
-        ``A`` may be a discrete-time ``control.StateSpace`` (python-control); ``B`` is then
-        taken from it when not given.
+        Parameters
+        ----------
+        A : array_like or control.StateSpace
+            State matrix (nx×nx), or a python-control ``StateSpace`` whose ``A`` and ``B``
+            are used. A discrete-time system (``dt > 0`` or ``True``) is taken as it is; a
+            continuous-time one (``dt == 0``) is discretised by zero-order hold with the
+            sample time ``dt`` given here (see :func:`codesign.discretize.zoh`).
+        B : array_like, optional
+            Input matrix (nx×nu, nu < nx, full column rank); taken from ``A`` when it is a
+            ``StateSpace`` and ``B`` is not given.
+        D, E : array_like, optional
+            Uncertainty structure of ``ΔA = D Δ E`` (Assumption 1); zero when not given.
+            For a continuous-time plant ``D`` is the continuous ``D_c`` (discretised like
+            an input matrix, ``E`` unchanged).
+        delta : float or array_like, optional
+            The true ``Δ`` (nd×ne), used only by the simulator.
+        disturbance : sequence of DisturbanceWindow or dict, optional
+            External disturbance windows ``{start, stop, value}`` (per step, in discrete time).
+        prefix : str, optional
+            Field prefix for error messages.
+        warn : bool, optional
+            Warn when ``ΔᵀΔ ≤ I`` is violated.
+        dt : float, optional
+            Sample time for a continuous-time plant.
+        continuous : bool, optional
+            Whether numpy matrices ``A, B, D`` are continuous-time (then ``dt`` is required).
+            A ``StateSpace`` says so itself.
+
+        Returns
+        -------
+        Plant
+            The validated discrete-time plant.
+
+        Raises
+        ------
+        ConfigError
+            A field is malformed (shape, rank, controllability, sample time).
         """
-        A, B = _from_statespace(A, B, prefix)
+        A, B, is_ct = _from_statespace(A, B, prefix, continuous)
+        if is_ct:
+            if dt is None:
+                raise ConfigError(f"{prefix}.dt", "missing: a continuous-time plant needs a sample time")
+            A = as_matrix(A, f"{prefix}.A")
+            B = as_matrix(B, f"{prefix}.B", (A.shape[0], None))
+            D_c = np.zeros((A.shape[0], 1)) if D is None else as_matrix(D, f"{prefix}.D", (A.shape[0], None))
+            if A.shape[0] != A.shape[1]:
+                raise ConfigError(f"{prefix}.A", f"expected a square matrix, got {A.shape[0]}x{A.shape[1]}")
+            from codesign.discretize import zoh
+
+            A, B, D = zoh(A, B, D_c, dt, prefix)
+        elif dt is not None:
+            raise ConfigError(f"{prefix}.dt", "a sample time is only for a continuous-time plant (continuous = true)")
         A = as_matrix(A, f"{prefix}.A")
         nx = A.shape[0]
         if A.shape != (nx, nx):
@@ -198,7 +250,7 @@ class Plant:
                 stacklevel=2,
             )
         windows = tuple(_window(w, nx, f"disturbance[{i}]") for i, w in enumerate(disturbance))
-        return cls(A=A, B=B, D=D, E=E, delta=delta_m, disturbance=windows)
+        return cls(A=A, B=B, D=D, E=E, delta=delta_m, disturbance=windows, dt=float(dt) if is_ct else None)
 
     @property
     def nx(self) -> int:
@@ -255,12 +307,16 @@ def _window(w: DisturbanceWindow | dict[str, Any], nx: int, name: str) -> Distur
     return DisturbanceWindow(start=start, stop=stop, value=tuple(float(v) for v in value))
 
 
-def _from_statespace(A: Any, B: Any, prefix: str) -> tuple[Any, Any]:
+def _from_statespace(A: Any, B: Any, prefix: str, continuous: bool | None) -> tuple[Any, Any, bool]:
+    """``(A, B, is_continuous)`` from numpy data or a python-control ``StateSpace``."""
+    if continuous is not None and not isinstance(continuous, bool):
+        raise ConfigError(f"{prefix}.continuous", f"expected true or false, got {continuous!r}")
     if hasattr(A, "A") and hasattr(A, "B") and hasattr(A, "dt"):
         dt = A.dt
-        if dt is None or dt is False or dt == 0:
-            raise ConfigError(f"{prefix}.A", "expected a discrete-time StateSpace (dt > 0 or True)")
-        return np.asarray(A.A), np.asarray(A.B) if B is None else B
+        is_ct = dt is not True and (dt is None or dt is False or dt == 0)
+        if continuous is not None and continuous != is_ct:
+            raise ConfigError(f"{prefix}.continuous", f"the StateSpace is {'continuous' if is_ct else 'discrete'}-time")
+        return np.asarray(A.A), (np.asarray(A.B) if B is None else B), is_ct
     if B is None:
         raise ConfigError(f"{prefix}.B", "missing")
-    return A, B
+    return A, B, bool(continuous)

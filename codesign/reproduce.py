@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from codesign.figures import plot_panels
-from codesign.results import atomic_dir, provenance, write_json, write_run
+from codesign.results import atomic_dir, format_float, provenance, write_json, write_run
 from codesign.runner import ControllerRun, run_study
 from codesign.study import Study, load_study
 
@@ -84,7 +84,7 @@ def summary_csv(rows: Sequence[Mapping[str, Any]]) -> str:
     w = csv.DictWriter(buf, fieldnames=["study", "controller", *SUMMARY_FIELDS], lineterminator="\n")
     w.writeheader()
     for r in rows:
-        w.writerow({k: ("" if v is None else repr(v) if isinstance(v, float) else v) for k, v in r.items()})
+        w.writerow({k: ("" if v is None else format_float(v) if isinstance(v, float) else v) for k, v in r.items()})
     return buf.getvalue()
 
 

@@ -3,8 +3,10 @@
 Runs write atomically: everything goes to a sibling temporary folder that replaces the
 target in one rename, so an interrupted run never leaves a half-written folder. A target
 that exists and is not a codesign output (no ``provenance.json``) is refused unless
-``force``. CSVs are deterministic: floats as ``repr`` (shortest round-trip), no times;
-per-step timings (columns ending in ``_us``) go to ``<controller>.timing.csv`` instead.
+``force``. CSVs and metrics.json are machine-independent: floats to :data:`SIGNIFICANT_DIGITS`
+significant digits with magnitudes below :data:`ZERO_BELOW` written as 0 (:func:`format_float`),
+no times; per-step timings (columns ending in ``_us``) go to ``<controller>.timing.csv``,
+which, like ``provenance.json``, is machine-specific and not committed.
 """
 
 from __future__ import annotations
@@ -32,6 +34,8 @@ from codesign.runner import ControllerRun
 __all__ = [
     "atomic_dir",
     "check_out",
+    "format_float",
+    "round_floats",
     "trajectory_csv",
     "write_run",
     "provenance",
@@ -43,9 +47,68 @@ __all__ = [
 PACKAGES = ("codesign", "casadi", "numpy", "scipy", "cvxpy", "scs", "clarabel", "matplotlib")
 
 
+#: every folder :func:`atomic_dir` writes holds it, so a committed output is known as ours
+OUTPUT_MARKER = ".codesign-output"
+
+#: BLAS, LAPACK and the NLP solvers' last-bit differences reach ~1e-13 relative after a few
+#: hundred closed-loop steps; 10 digits (5e-11 relative rounding) leave a margin of ~100×.
+SIGNIFICANT_DIGITS = 10
+#: a value this small is round-off (a converged state, an s(k) at machine zero): its digits are noise
+ZERO_BELOW = 1e-12
+
+
+def format_float(v: float, digits: int = SIGNIFICANT_DIGITS, zero_below: float = ZERO_BELOW) -> str:
+    """A float as text that is the same on every machine.
+
+    Parameters
+    ----------
+    v : float
+        The value.
+    digits : int, optional
+        Significant digits (default :data:`SIGNIFICANT_DIGITS`).
+    zero_below : float, optional
+        Magnitudes below it are written ``0`` (default :data:`ZERO_BELOW`).
+
+    Returns
+    -------
+    str
+        ``format(v, '.{digits}g')``, ``0`` for tiny values and ``-0``, ``nan``/``inf``/``-inf``.
+    """
+    v = float(v)
+    if np.isfinite(v) and abs(v) < zero_below:
+        return "0"
+    return format(v, f".{digits}g")
+
+
+def round_floats(value: Any, digits: int = SIGNIFICANT_DIGITS) -> Any:
+    """``value`` with every float rounded as :func:`format_float` writes it (for JSON files).
+
+    Parameters
+    ----------
+    value : Any
+        Nested dicts, lists, tuples and scalars.
+    digits : int, optional
+        Significant digits.
+
+    Returns
+    -------
+    Any
+        The same structure; floats replaced by ``float(format_float(x))``.
+    """
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, float | np.floating):
+        return float(format_float(value, digits))
+    if isinstance(value, Mapping):
+        return {k: round_floats(v, digits) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [round_floats(v, digits) for v in value]
+    return value
+
+
 def _fmt(v: Any) -> str:
     if isinstance(v, float | np.floating):
-        return repr(float(v))
+        return format_float(v)
     return str(v)
 
 
@@ -147,7 +210,8 @@ def check_out(target: Path, force: bool = False) -> None:
     target = Path(target).absolute()
     if target.exists() and not target.is_dir():
         raise CodesignError(f"--out {target}: exists and is not a directory")
-    if target.is_dir() and any(target.iterdir()) and not (target / "provenance.json").exists() and not force:
+    ours = (target / "provenance.json").exists() or (target / OUTPUT_MARKER).exists()
+    if target.is_dir() and any(target.iterdir()) and not ours and not force:
         raise CodesignError(
             f"--out {target}: exists, is not empty and is not a codesign output; use --force to replace it"
         )
@@ -176,6 +240,8 @@ def atomic_dir(target: Path, force: bool = False) -> Iterator[Path]:
         raise CodesignError(f"--out {target}: cannot be written ({exc.strerror})") from None
     try:
         yield tmp
+        # a constant marker: commit-stable (provenance.json is machine-specific and not committed)
+        (tmp / OUTPUT_MARKER).write_text("written by codesign\n", encoding="utf-8")
         if target.exists():
             old = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.old-"))
             os.replace(target, old / "x")
@@ -205,7 +271,7 @@ def write_run(
         if timing is not None:
             (out / f"{name}.timing.csv").write_text(timing, encoding="utf-8", newline="\n")
         metrics[name] = {"params": run.params, "metrics": run.metrics}
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
+    (out / "metrics.json").write_text(json.dumps(round_floats(metrics), indent=2) + "\n", encoding="utf-8")
     (out / "study.toml").write_text(tomli_w.dumps(_tomlable(study_raw)), encoding="utf-8")
     (out / "provenance.json").write_text(
         json.dumps(provenance(seed, extra_provenance), indent=2) + "\n", encoding="utf-8"

@@ -28,11 +28,14 @@ class ControllerRun:
 def run_controller(study: Study, name: str) -> ControllerRun:
     model = study.plant.nominal()
     controller = make_controller(name, study.controller_params.get(name), model, study.context())
-    traj = simulate(study.plant, controller, study.x0, study.steps, divergence=study.divergence)
+    traj = simulate(study.plant, controller, study.x0, study.steps, divergence=study.divergence,
+                    options=study.simulator)
     metrics = compute_metrics(
         traj.x, traj.u, traj.s, study.plant.disturbance, study.metrics, traj.status, traj.stop_step
     )
     metrics.update(traj.summary)
+    if study.simulator.u_max is not None or study.simulator.noise_std is not None:
+        metrics["simulator"] = study.simulator.record()
     return ControllerRun(name=name, trajectory=traj, metrics=metrics)
 
 

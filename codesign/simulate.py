@@ -3,6 +3,10 @@
 The controller sees the measured state and its own history only. A run whose state leaves
 ``‖x‖ ≤ divergence`` (default 1e6) or turns non-finite stops there with status
 ``diverged``; what was simulated up to that step is kept.
+
+With :class:`~codesign.realism.SimulatorOptions` the plant receives the saturated input and
+the controller sees a noisy measurement; ``Trajectory.u`` is then the *applied* input and
+the commanded one is kept in the extra columns ``u_cmd1…`` (the measured state in ``xm1…``).
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ import numpy as np
 
 from codesign.controllers.base import Controller
 from codesign.plant import Plant
+from codesign.realism import SimulatorOptions
 
 __all__ = ["Trajectory", "simulate", "DIVERGENCE_THRESHOLD"]
 
@@ -48,30 +53,77 @@ def simulate(
     x0: np.ndarray,
     steps: int,
     divergence: float = DIVERGENCE_THRESHOLD,
+    options: SimulatorOptions | None = None,
 ) -> Trajectory:
+    """Run the closed loop of ``plant`` and ``controller`` for ``steps`` steps.
+
+    Parameters
+    ----------
+    plant : Plant
+        The true plant (nominal model, ``Δ``, disturbance).
+    controller : Controller
+        A controller built on ``plant.nominal()``.
+    x0 : array_like, shape (nx,)
+        Initial state.
+    steps : int
+        Number of steps ``K``.
+    divergence : float, optional
+        Stop with status ``diverged`` once ``‖x‖`` exceeds it.
+    options : SimulatorOptions, optional
+        Actuator saturation and measurement noise (off when not given).
+
+    Returns
+    -------
+    Trajectory
+        States, applied inputs, sliding variables, telemetry and status.
+    """
+    opts = options or SimulatorOptions()
+    rng = opts.rng()
+    u_max = None if opts.u_max is None else np.asarray(opts.u_max)
+    noise = None if opts.noise_std is None else np.asarray(opts.noise_std)
     nx, nu = plant.nx, plant.nu
     xs = np.zeros((steps + 1, nx))
     us = np.zeros((steps, nu))
     ss = np.zeros((steps, nu))
-    extra: dict[str, list[Any]] = {c: [] for c in controller.columns}
+    columns = list(controller.columns)
+    if u_max is not None:
+        columns += [f"u_cmd{i + 1}" for i in range(nu)]
+    if noise is not None:
+        columns += [f"xm{i + 1}" for i in range(nx)]
+    extra: dict[str, list[Any]] = {c: [] for c in columns}
     x = np.asarray(x0, dtype=float).copy()
     xs[0] = x
-    controller.reset(x)
+    controller.reset(x if rng is None else x + noise * rng.standard_normal(nx))
     status, stop = "ok", None
+    saturated = 0
     t0 = time.perf_counter()
     k = 0
     for k in range(steps):
-        out = controller.step(k, x.copy())
-        us[k], ss[k] = out.u, out.s
+        xm = x if rng is None else x + noise * rng.standard_normal(nx)
+        out = controller.step(k, xm.copy())
+        u = np.asarray(out.u, dtype=float)
         for c in controller.columns:
             extra[c].append(out.extra.get(c, ""))
-        x = plant.step(x, out.u, k)
+        if u_max is not None:
+            for i in range(nu):
+                extra[f"u_cmd{i + 1}"].append(float(u[i]))
+            clipped = np.clip(u, -u_max, u_max)
+            saturated += bool(np.any(clipped != u))
+            u = clipped
+        if noise is not None:
+            for i in range(nx):
+                extra[f"xm{i + 1}"].append(float(xm[i]))
+        us[k], ss[k] = u, out.s
+        x = plant.step(x, u, k)
         xs[k + 1] = x
         if not np.all(np.isfinite(x)) or np.linalg.norm(x) > divergence:
             status, stop = "diverged", k + 1
             break
     wall = time.perf_counter() - t0
     K = stop if stop is not None else steps
+    summary = controller.summary()
+    if u_max is not None:
+        summary = {**summary, "saturated_steps": saturated}
     return Trajectory(
         controller=controller.name,
         x=xs[: K + 1],
@@ -82,5 +134,5 @@ def simulate(
         stop_step=stop,
         wall_s=wall,
         params=controller.params(),
-        summary=controller.summary(),
+        summary=summary,
     )

@@ -1,4 +1,7 @@
-"""Studies: a TOML description of one experiment, built-ins in ``studies/``, overrides.
+"""Studies: a TOML description of one experiment, built-ins in ``codesign/studies/``, overrides.
+
+The built-ins are package data (found through :mod:`importlib.resources`), so an installed
+wheel finds them without a checkout.
 
 A study file::
 
@@ -21,8 +24,9 @@ from __future__ import annotations
 
 import copy
 import tomllib
+from importlib import resources
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +36,7 @@ from codesign.errors import ConfigError
 from codesign.metrics import MetricsConfig
 from codesign.params import parse_params
 from codesign.plant import Plant, as_matrix
+from codesign.realism import SimulatorOptions
 
 __all__ = [
     "Study",
@@ -44,13 +49,13 @@ __all__ = [
     "build_study",
 ]
 
-STUDIES_DIR = Path(__file__).resolve().parent.parent / "studies"
+STUDIES_DIR = Path(str(resources.files("codesign") / "studies"))
 
 MAX_STEPS = 10_000_000  # a run keeps its whole trajectory in memory
 
 TOP_LEVEL = {
     "name", "description", "steps", "seed", "x0", "delta", "controllers", "output",
-    "plant", "disturbance", "metrics", "divergence", "paper", "base",
+    "plant", "disturbance", "metrics", "divergence", "paper", "base", "u_max", "noise_std",
 }
 
 
@@ -68,6 +73,7 @@ class Study:
     output: np.ndarray | None
     divergence: float
     raw: Mapping[str, Any]  # the resolved study, as written to study.toml
+    simulator: SimulatorOptions = field(default_factory=SimulatorOptions)
 
     def context(self) -> dict[str, Any]:
         """What a controller may know beyond the nominal model (never Δ or f)."""
@@ -173,14 +179,15 @@ def build_study(data: Mapping[str, Any], warn: bool = True) -> Study:
     if not isinstance(plant_t, Mapping):
         raise ConfigError("plant", "expected a table with A, B (and D, E)")
     for key in plant_t:
-        if key not in {"A", "B", "D", "E"}:
-            raise ConfigError(f"plant.{key}", "unknown key (expected A, B, D, E)")
+        if key not in {"A", "B", "D", "E", "dt", "continuous"}:
+            raise ConfigError(f"plant.{key}", "unknown key (expected A, B, D, E, dt, continuous)")
     dist = data.get("disturbance", [])
     if not isinstance(dist, list):
         raise ConfigError("disturbance", "expected an array of tables [[disturbance]]")
     plant = Plant.from_data(
         plant_t.get("A"), plant_t.get("B"), plant_t.get("D"), plant_t.get("E"),
         delta=data.get("delta", 0.0), disturbance=dist, warn=warn,
+        dt=plant_t.get("dt"), continuous=plant_t.get("continuous"),
     )
     x0 = as_matrix(data.get("x0", [0.0] * plant.nx), "x0", (plant.nx, 1)).ravel()
     steps = _int(data, "steps", 200, 1, MAX_STEPS)
@@ -206,7 +213,9 @@ def build_study(data: Mapping[str, Any], warn: bool = True) -> Study:
     div = data.get("divergence", 1e6)
     if not isinstance(div, int | float) or isinstance(div, bool) or not div > 0:
         raise ConfigError("divergence", f"expected a number > 0, got {div!r}")
+    sim = SimulatorOptions.from_data(data.get("u_max"), data.get("noise_std"), plant.nu, plant.nx, seed)
     return Study(
+        simulator=sim,
         name=str(data.get("name", "study")),
         description=str(data.get("description", "")),
         plant=plant,

@@ -57,6 +57,7 @@ def _set(override: str, message: str, category: str, study: str = "example1-case
 
 
 SHAPES = "wrong shapes"
+REALISM = "actuator limits, noise, continuous-time plants"
 FINITE = "NaN or Inf in matrices"
 ASSUMPTION = "plant assumptions (controllable pair, full-rank B)"
 LMI = "infeasible LMI"
@@ -181,7 +182,20 @@ CATALOGUE: tuple[BadInput, ...] = (
         "imsmc.formulation_params.bogus: unknown parameter (known: none)",
         UNKNOWN,
     ),
-    _set("plant.F=1", "plant.F: unknown key (expected A, B, D, E)", UNKNOWN),
+    _set("plant.F=1", "plant.F: unknown key (expected A, B, D, E, dt, continuous)", UNKNOWN),
+    # --- actuator limits, measurement noise, continuous-time plants (issue 13)
+    _set("u_max=0", "u_max[0]: expected > 0, got 0", REALISM),
+    _set("u_max=[1, 2]", "u_max: expected a number or a list of 1 numbers (one per input channel), got 2", REALISM),
+    _set("noise_std=[0.1, -0.1, 0]", "noise_std[1]: expected >= 0, got -0.1", REALISM),
+    _set("noise_std=[0.1]", "noise_std: expected a number or a list of 3 numbers (one per state), got 1", REALISM),
+    _set("plant.continuous=true", "plant.dt: missing: a continuous-time plant needs a sample time", REALISM),
+    _set("plant.dt=0.1", "plant.dt: a sample time is only for a continuous-time plant (continuous = true)",
+         REALISM),
+    _run("example1-case1", "--set", "plant.continuous=true", "--set", "plant.dt=-1",
+         message="plant.dt: expected a sample time > 0 for a continuous-time plant, got -1", category=REALISM),
+    _run("example1-case1", "--set", "plant.continuous=true", "--set", "plant.dt=1e5",
+         message="plant.dt: the system cannot be discretised: e^(A·1e+05) overflows (try a smaller sample time)",
+         category=REALISM),
     _set(
         "disturbance=[{start = 1, stop = 3, value = [0, 0, 1], at = 2}]",
         "disturbance[0].at: unknown key (expected start, stop, value)",

@@ -102,7 +102,8 @@ def test_an_existing_codesign_output_is_replaced_whole(tmp_path: Path) -> None:
     assert (out / "example1-case1.png").exists()
     (out / "stale.txt").write_text("from an older run")
     assert _run(out, "--no-plot", "--set", "robust.mu0=0.2") == 0
-    assert {p.name for p in out.iterdir()} == {"robust.csv", "metrics.json", "study.toml", "provenance.json"}
+    assert {p.name for p in out.iterdir()} == {"robust.csv", "metrics.json", "study.toml", "provenance.json",
+                                            ".codesign-output"}
     assert json.loads((out / "metrics.json").read_text())["robust"]["params"]["mu0"] == 0.2
     assert [p.name for p in tmp_path.iterdir()] == ["run"]  # no temporary folder left beside it
 

@@ -70,7 +70,9 @@ def test_statespace_is_accepted_as_nominal_model() -> None:
     sys = control.ss(np.array(PAPER_A), np.array(PAPER_B), np.eye(3), np.zeros((3, 1)), dt=1)
     p = Plant.from_data(sys, None, PAPER_D, PAPER_E, delta=0.8)
     assert np.array_equal(p.A, np.array(PAPER_A)) and np.array_equal(p.B, np.array(PAPER_B))
-    with pytest.raises(ConfigError, match="discrete-time"):
+    p2 = Plant.from_data(sys, D=PAPER_D, E=PAPER_E, delta=0.8)  # B from the system, by keyword
+    assert np.array_equal(p2.B, np.array(PAPER_B))
+    with pytest.raises(ConfigError, match=r"plant\.dt.*sample time"):
         Plant.from_data(control.ss(np.array(PAPER_A), np.array(PAPER_B), np.eye(3), 0), None)
 
 

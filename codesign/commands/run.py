@@ -39,7 +39,8 @@ def main(args: argparse.Namespace) -> int:
     check_out(out, force=args.force)  # before the runs: a long run must not end in "cannot be written"
     runs = run_study(study, progress=lambda n: progress(f"[{study.name}] running {n} …"))
     with atomic_dir(out, force=args.force) as tmp:
-        write_run(tmp, study.raw, runs, output=study.output, seed=study.seed)
+        write_run(tmp, study.raw, runs, output=study.output, seed=study.seed,
+                  extra_provenance={"simulator": study.simulator.record()})
         if not args.no_plot:
             panels = [f"x{i + 1}" for i in range(study.plant.nx)] + [f"u{i + 1}" for i in range(study.plant.nu)]
             panels += [f"s{i + 1}" for i in range(study.plant.nu)]
