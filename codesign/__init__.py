@@ -1,6 +1,72 @@
 """codesign: online-learning sliding-mode control by input mapping (Yu, Li, Zhao, Xi).
 
 Data flows one way: study → plant + controller → simulator → results → metrics → figures.
+
+The public API, imported lazily (``import codesign`` stays fast)::
+
+    import codesign as cd
+    plant = cd.Plant.from_data(A, B, D, E, delta=0.5)
+    result = cd.compare_controllers(plant, ["robust", "imsmc"], steps=200, x0=[1, 0, 0])
+    result.metrics["imsmc"]["settling_step"]
+
+``cd.simulate`` is the function; its module is reached with ``from codesign.simulate import …``.
 """
 
+from __future__ import annotations
+
+import importlib
+import sys
+import types
+from typing import Any
+
 __version__ = "0.1.0"
+
+#: public name → the module that defines it
+_API: dict[str, str] = {
+    "Plant": "codesign.plant",
+    "design_surface": "codesign.surface",
+    "make_controller": "codesign.controllers.base",
+    "simulate": "codesign.simulate",
+    "Trajectory": "codesign.simulate",
+    "SimulatorOptions": "codesign.realism",
+    "MetricsConfig": "codesign.metrics",
+    "load_study": "codesign.study",
+    "builtin_studies": "codesign.study",
+    "Study": "codesign.study",
+    "run_study": "codesign.runner",
+    "compare_controllers": "codesign.runner",
+    "Comparison": "codesign.runner",
+    "ControllerRun": "codesign.runner",
+    "register_formulation": "codesign.formulation",
+    "ProblemSpec": "codesign.problem",
+    "SymbolicContext": "codesign.problem",
+}
+
+__all__ = sorted(_API) + ["__version__"]
+
+
+def __getattr__(name: str) -> Any:  # PEP 562: import a public name's module on first use
+    module = _API.get(name)
+    if module is None:
+        raise AttributeError(f"module 'codesign' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_API))
+
+
+class _Package(types.ModuleType):
+    """``codesign.simulate`` is both a function of the API and a submodule: importing the
+    submodule must not rebind the package attribute to the module (``cd.simulate(...)`` stays
+    the function; the module is still ``sys.modules["codesign.simulate"]``)."""
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if isinstance(value, types.ModuleType) and _API.get(name) == f"{__name__}.{name}":
+            return
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package

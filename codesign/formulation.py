@@ -76,7 +76,25 @@ _loaded = False
 def register_formulation(
     name: str, config: type = NoParams, description: str = "", provenance: str = ""
 ) -> Callable[[Callable[[Any], Any]], Callable[[Any], Any]]:
-    """Decorator: register ``build(ctx) -> ProblemSpec`` under ``name``."""
+    """Decorator: register ``build(ctx) -> ProblemSpec`` under ``name``.
+
+    Parameters
+    ----------
+    name : str
+        The formulation's name (``imsmc.formulation = "<name>"``).
+    config : type, optional
+        A frozen dataclass of :func:`codesign.params.param` fields: its parameters, given as
+        ``imsmc.formulation_params`` and passed as ``ctx.params``.
+    description : str, optional
+        One line (default: the build function's docstring).
+    provenance : str, optional
+        Where it comes from (the paper, a reading, an extension).
+
+    Returns
+    -------
+    callable
+        The decorator; it returns ``build`` unchanged.
+    """
 
     def deco(build: Callable[[Any], Any]) -> Callable[[Any], Any]:
         FORMULATIONS[name] = FormulationSpec(

@@ -30,6 +30,16 @@ __all__ = ["MetricsConfig", "compute_metrics", "settled_from"]
 
 @dataclass(frozen=True)
 class MetricsConfig:
+    """Settings of the closed-loop metrics.
+
+    Parameters
+    ----------
+    tol : float
+        Settling tolerance on ``‖x‖`` (> 0).
+    Omega : float
+        Band on ``‖s‖`` for the reaching step (≥ 0).
+    """
+
     tol: float = param(0.05, positive, "settling tolerance on ‖x‖")
     Omega: float = param(0.05, nonnegative, "band on ‖s‖ for the reaching step")
 

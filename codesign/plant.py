@@ -139,8 +139,25 @@ class Plant:
     """UBS-1 with Assumption 1 (``ΔA = D Δ E``), Assumption 2 (controllable, ``B`` full column
     rank) and an external disturbance made of windows.
 
-    ``delta`` is the true ``Δ`` (``nd × ne``, a scalar for 1×1). ``ΔᵀΔ ≤ I`` violated is a
-    warning only: the paper's case 2 (Δ = 2) lies outside on purpose.
+    Build it with :meth:`from_data`, which validates; ``ΔᵀΔ ≤ I`` violated is a warning only
+    (the paper's case 2, Δ = 2, lies outside on purpose).
+
+    Parameters
+    ----------
+    A : ndarray, shape (nx, nx)
+        Nominal (discrete-time) state matrix.
+    B : ndarray, shape (nx, nu)
+        Input matrix.
+    D : ndarray, shape (nx, nd)
+        Left factor of ``ΔA = D Δ E``.
+    E : ndarray, shape (ne, nx)
+        Right factor of ``ΔA = D Δ E``.
+    delta : ndarray, shape (nd, ne)
+        The true ``Δ`` (the simulator's only).
+    disturbance : tuple of DisturbanceWindow
+        External disturbance windows.
+    dt : float or None
+        The sample time a continuous-time plant was discretised with.
     """
 
     A: np.ndarray
@@ -271,7 +288,18 @@ class Plant:
         return self.A + self.delta_A
 
     def f(self, k: int) -> np.ndarray:
-        """External disturbance ``f(k)``: the sum of the windows active at step ``k``."""
+        """External disturbance ``f(k)``: the sum of the windows active at step ``k``.
+
+        Parameters
+        ----------
+        k : int
+            Step.
+
+        Returns
+        -------
+        ndarray, shape (nx,)
+            ``f(k)``.
+        """
         out = np.zeros(self.nx)
         for w in self.disturbance:
             if w.active(k):
@@ -279,10 +307,32 @@ class Plant:
         return out
 
     def nominal(self) -> NominalModel:
+        """What a controller may know.
+
+        Returns
+        -------
+        NominalModel
+            ``A, B, D, E`` and the regular-form transform; never ``Δ`` or ``f``.
+        """
         return NominalModel(A=self.A, B=self.B, D=self.D, E=self.E, rf=regular_form(self.B))
 
     def step(self, x: np.ndarray, u: np.ndarray, k: int) -> np.ndarray:
-        """UBS-2 plus the external disturbance: ``(A + ΔA) x + B u + f(k)``."""
+        """UBS-2 plus the external disturbance: ``(A + ΔA) x + B u + f(k)``.
+
+        Parameters
+        ----------
+        x : ndarray, shape (nx,)
+            State ``x(k)``.
+        u : ndarray, shape (nu,)
+            Applied input ``u(k)``.
+        k : int
+            Step.
+
+        Returns
+        -------
+        ndarray, shape (nx,)
+            ``x(k+1)``.
+        """
         return self.A_true @ x + self.B @ u + self.f(k)
 
 

@@ -179,6 +179,29 @@ class SymbolicContext:
     ``x_next = r_paper + Xi_known``.
     ``model``: the nominal model itself, for formulations that design something offline from it
     (a reference surface, a Lemma 1 certificate).
+
+    Attributes
+    ----------
+    layout : Layout
+        Sizes and slices of ``w`` and ``p``.
+    params : dataclass
+        The formulation's parameters.
+    w, L, G, mu0 : casadi.SX
+        Decision variables and their blocks.
+    p : casadi.SX
+        The parameter vector (data of step k).
+    Xk, Xkm1, Ukm1 : casadi.SX
+        Data tables ``X(k)``, ``X(k−1)``, ``U(k−1)``.
+    x, s, varpi, xiT, sgn_s : casadi.SX
+        ``x(k)``, ``s(k)``, ``ϖ1(k−1)``, ``ξT``, ``sgn s(k)``.
+    A, B, D, E, T : ndarray
+        Plant matrices and the regular-form transform.
+    Gbar, GbarB, c, W, r_paper : casadi.SX
+        ``[G I]T``, ``ḠB``, UBS-20's bracket, ``W``, UBS-20's residual.
+    dx, du, u, x_next, Xi_known : casadi.SX
+        ``δx``, ``δu`` (UBS-15), ``u`` (UBS-16), the nominal prediction, the known part of Ξ.
+    model : NominalModel
+        The nominal model.
     """
 
     layout: Layout
@@ -214,8 +237,22 @@ class SymbolicContext:
     model: NominalModel
 
     def surface(self, spec: Any, field: str, solver: str = "SCS") -> np.ndarray:
-        """A surface ``G`` (nu × n1) for this plant from a parameter value (``"lmi"``,
-        ``"paper"``, ``"zero"`` or a matrix; :func:`codesign.surface.resolve_surface`)."""
+        """A surface ``G`` (nu × n1) for this plant from a parameter value.
+
+        Parameters
+        ----------
+        spec : str or array_like
+            ``"lmi"``, ``"paper"``, ``"zero"`` or a matrix (:func:`codesign.surface.resolve_surface`).
+        field : str
+            The parameter's name, for error messages.
+        solver : str, optional
+            cvxpy solver for ``"lmi"``.
+
+        Returns
+        -------
+        ndarray, shape (nu, n1)
+            The surface.
+        """
         from codesign.surface import resolve_surface
 
         return resolve_surface(self.model, spec, field, solver=solver)
@@ -226,7 +263,18 @@ class SymbolicContext:
         G: tuple[float, float] | None = None,
         mu0: tuple[float, float] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Box bounds ``(lbw, ubw)`` on ``w`` from per-block ``(lo, hi)``; unset blocks are free."""
+        """Box bounds ``(lbw, ubw)`` on ``w`` from per-block ``(lo, hi)``; unset blocks are free.
+
+        Parameters
+        ----------
+        L, G, mu0 : tuple of float, optional
+            ``(lo, hi)`` for every entry of that block.
+
+        Returns
+        -------
+        lbw, ubw : ndarray
+            Bounds of length nw.
+        """
         lb, ub = np.full(self.layout.nw, -np.inf), np.full(self.layout.nw, np.inf)
         for name, pair in (("L", L), ("G", G), ("mu0", mu0)):
             if pair is not None:
@@ -239,18 +287,29 @@ class SymbolicContext:
 class ProblemSpec:
     """What a formulation returns.
 
-    - ``residual``: a vector; least-squares solvers minimise ``‖residual‖²``.
-    - ``objective``: a scalar for general solvers; leave ``None`` for pure least squares
-      (the objective is then ``‖residual‖²``). Giving an objective makes the problem
-      non-least-squares: Gauss-Newton and LM refuse it.
-    - ``g``, ``lbg``, ``ubg``: general constraints ``lbg ≤ g(w, p) ≤ ubg``.
-    - ``lbw``, ``ubw``: box bounds on the full ``w`` (length nw; ``None`` = free).
-    - ``clip_mu0``: apply Algorithm 1's μ0 rule (≥ 1 → 0.99, ≤ 0 → 0.01, then re-solve L, G).
-    - ``feasibility_tol``: when set, the constraints and bounds are hard: a returned point that
-      violates ``lbg ≤ g ≤ ubg`` or ``lbw ≤ w ≤ ubw`` by more than this is a failed solve
-      (status ``infeasible``, the step falls back). Use it when a penalty method's near-miss
-      would break what the constraint guarantees (``certified``).
-    - ``description``: one line for metrics.json.
+    Parameters
+    ----------
+    residual : casadi.SX, optional
+        A vector; least-squares solvers minimise ``‖residual‖²``.
+    objective : casadi.SX, optional
+        A scalar for general solvers; ``None`` for pure least squares (the objective is then
+        ``‖residual‖²``). Giving one makes the problem non-least-squares: Gauss-Newton and LM
+        refuse it.
+    g : casadi.SX, optional
+        General constraints ``lbg ≤ g(w, p) ≤ ubg``.
+    lbg, ubg : float or array_like, optional
+        Their bounds.
+    lbw, ubw : ndarray, optional
+        Box bounds on the full ``w`` (length nw; ``None`` = free).
+    clip_mu0 : bool, optional
+        Apply Algorithm 1's μ0 rule (≥ 1 → 0.99, ≤ 0 → 0.01, then re-solve L, G).
+    feasibility_tol : float, optional
+        When set, the constraints and bounds are hard: a returned point that violates them by
+        more than this is a failed solve (status ``infeasible``, the step falls back). Use it
+        when a penalty method's near-miss would break what the constraint guarantees
+        (``certified``).
+    description : str, optional
+        One line for metrics.json.
     """
 
     residual: ca.SX | None = None

@@ -28,8 +28,32 @@ DIVERGENCE_THRESHOLD = 1e6
 
 @dataclass
 class Trajectory:
-    """``x`` has ``steps + 1`` rows (x(0)…x(K)); ``u``, ``s`` and each ``extra`` column ``K`` rows.
-    When the run diverged at step ``stop_step``, ``K = stop_step``."""
+    """One closed-loop run: ``x`` has ``K + 1`` rows (x(0)…x(K)); ``u``, ``s`` and each
+    ``extra`` column ``K`` rows. When the run diverged at step ``stop_step``, ``K = stop_step``.
+
+    Parameters
+    ----------
+    controller : str
+        The controller's name.
+    x : ndarray, shape (K+1, nx)
+        True states.
+    u : ndarray, shape (K, nu)
+        Applied inputs (saturated when ``u_max`` is set; the commanded ones are ``u_cmd…``).
+    s : ndarray, shape (K, nu)
+        Sliding variables.
+    extra : dict of str to list
+        Per-step telemetry columns.
+    status : str
+        ``"ok"`` or ``"diverged"``.
+    stop_step : int or None
+        The step the run diverged at.
+    wall_s : float
+        Wall time of the loop (seconds; not written to the committed CSVs).
+    params : dict
+        The controller's resolved parameters.
+    summary : dict
+        Run-level counters (fallbacks, saturated steps).
+    """
 
     controller: str
     x: np.ndarray

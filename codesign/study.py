@@ -51,6 +51,9 @@ __all__ = [
 
 STUDIES_DIR = Path(str(resources.files("codesign") / "studies"))
 
+#: ``KEY=VALUE`` strings or a mapping of dotted keys to values
+Overrides = Sequence[str] | Mapping[str, Any]
+
 MAX_STEPS = 10_000_000  # a run keeps its whole trajectory in memory
 
 TOP_LEVEL = {
@@ -61,6 +64,34 @@ TOP_LEVEL = {
 
 @dataclass(frozen=True)
 class Study:
+    """A validated study (:func:`load_study`): plant, initial state, controllers, settings.
+
+    Parameters
+    ----------
+    name, description : str
+        Name and one-line description.
+    plant : Plant
+        The true plant.
+    x0 : ndarray, shape (nx,)
+        Initial state.
+    steps, seed : int
+        Number of steps, and the seed (measurement noise).
+    controllers : tuple of str
+        The controllers to run.
+    controller_params : Mapping
+        Each controller's parameter table.
+    metrics : MetricsConfig
+        Metric settings.
+    output : ndarray or None
+        Output matrix ``C`` (Example 2).
+    divergence : float
+        Divergence threshold on ``‖x‖``.
+    raw : Mapping
+        The resolved study table, as written to ``study.toml``.
+    simulator : SimulatorOptions
+        Actuator saturation and measurement noise.
+    """
+
     name: str
     description: str
     plant: Plant
@@ -76,11 +107,24 @@ class Study:
     simulator: SimulatorOptions = field(default_factory=SimulatorOptions)
 
     def context(self) -> dict[str, Any]:
-        """What a controller may know beyond the nominal model (never Δ or f)."""
+        """What a controller may know beyond the nominal model (never Δ or f).
+
+        Returns
+        -------
+        dict
+            ``{"output": C or None}``.
+        """
         return {"output": self.output}
 
 
 def builtin_studies() -> dict[str, Path]:
+    """The built-in studies shipped in the package (``codesign/studies/*.toml``).
+
+    Returns
+    -------
+    dict of str to Path
+        Study name → its file.
+    """
     return {p.stem: p for p in sorted(STUDIES_DIR.glob("*.toml"))}
 
 
@@ -131,15 +175,28 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     return key.split("."), value
 
 
-def apply_overrides(data: Mapping[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
-    """A copy of ``data`` with each ``KEY=VALUE`` applied; an unknown top-level key is an error
-    (controller and table keys are checked when the study is built)."""
+def apply_overrides(data: Mapping[str, Any], overrides: Overrides) -> dict[str, Any]:
+    """A copy of ``data`` with each override applied.
+
+    Parameters
+    ----------
+    data : Mapping
+        A raw study table.
+    overrides : sequence of str or Mapping
+        ``KEY=VALUE`` strings (VALUE read as TOML, else as a string), or a mapping from
+        dotted keys to Python values (``{"delta": 2.0, "robust.mu0": 0.2}``).
+
+    Returns
+    -------
+    dict
+        The overridden table. An unknown top-level key is an error (controller and table keys
+        are checked when the study is built).
+    """
     from codesign.controllers.base import CONTROLLERS, _load_builtin
 
     _load_builtin()
     out = copy.deepcopy(dict(data))
-    for text in overrides:
-        path, value = parse_override(text)
+    for path, value in _override_items(overrides):
         if path[0] not in TOP_LEVEL and path[0] not in CONTROLLERS:
             raise ConfigError(f"--set {'.'.join(path)}", f"unknown key {path[0]!r}")
         if path[0] == "base":  # resolved when the file is read: an override would be ignored
@@ -154,7 +211,41 @@ def apply_overrides(data: Mapping[str, Any], overrides: Sequence[str]) -> dict[s
     return out
 
 
-def load_study(spec: str | Path, overrides: Sequence[str] = (), warn: bool = True) -> Study:
+def _override_items(overrides: Overrides) -> list[tuple[list[str], Any]]:
+    if isinstance(overrides, Mapping):
+        items = []
+        for key, value in overrides.items():
+            if not isinstance(key, str) or not key or any(not part for part in key.split(".")):
+                raise ConfigError("overrides", f"expected dotted string keys, got {key!r}")
+            items.append((key.split("."), copy.deepcopy(value)))
+        return items
+    if isinstance(overrides, str):
+        overrides = [overrides]
+    return [parse_override(text) for text in overrides]
+
+
+def load_study(spec: str | Path, overrides: Overrides = (), warn: bool = True) -> Study:
+    """Load a built-in study by name, or a TOML file, with overrides, and validate it.
+
+    Parameters
+    ----------
+    spec : str or Path
+        A built-in study name (``codesign.builtin_studies()``) or a path to a ``.toml`` file.
+    overrides : sequence of str or Mapping, optional
+        ``["delta=2", "robust.mu0=0.2"]`` or ``{"delta": 2, "robust.mu0": 0.2}``.
+    warn : bool, optional
+        Warn when ``ΔᵀΔ ≤ I`` is violated.
+
+    Returns
+    -------
+    Study
+        The validated study.
+
+    Raises
+    ------
+    ConfigError
+        An unknown study or key, or a malformed field.
+    """
     return build_study(apply_overrides(load_study_dict(spec), overrides), warn=warn)
 
 

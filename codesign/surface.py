@@ -122,8 +122,27 @@ def design_surface(
     - ``auto`` (default): ``margin``, then ``unit`` if its certificate fails; the form used
       is recorded in :attr:`SurfaceDesign.normalization`.
 
-    Raises :class:`DesignError` when the solver does not report an accurate optimum or the
-    recomputed certificate is not negative.
+    Parameters
+    ----------
+    model : NominalModel
+        The nominal model (``plant.nominal()``).
+    solver : str, optional
+        cvxpy solver, ``"SCS"`` or ``"CLARABEL"``.
+    normalization : str, optional
+        ``"auto"``, ``"margin"`` or ``"unit"`` (above).
+    margin : float, optional
+        Strictness margin of the ``margin`` form.
+
+    Returns
+    -------
+    SurfaceDesign
+        ``G``, ``R1``, ``γ``, the certificate's largest eigenvalue, solver and form used.
+
+    Raises
+    ------
+    DesignError
+        The solver does not report an accurate optimum or the recomputed certificate is not
+        negative.
     """
     if normalization not in NORMALIZATIONS:
         raise ConfigError("lmi.normalization", f"expected one of {', '.join(NORMALIZATIONS)}, got {normalization!r}")

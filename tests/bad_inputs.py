@@ -194,7 +194,7 @@ CATALOGUE: tuple[BadInput, ...] = (
     _run("example1-case1", "--set", "plant.continuous=true", "--set", "plant.dt=-1",
          message="plant.dt: expected a sample time > 0 for a continuous-time plant, got -1", category=REALISM),
     _run("example1-case1", "--set", "plant.continuous=true", "--set", "plant.dt=1e5",
-         message="plant.dt: the system cannot be discretised: e^(A·1e+05) overflows (try a smaller sample time)",
+         message="plant.dt: the system cannot be discretised: e^(A·100000) overflows (try a smaller sample time)",
          category=REALISM),
     _set(
         "disturbance=[{start = 1, stop = 3, value = [0, 0, 1], at = 2}]",

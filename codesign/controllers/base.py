@@ -101,6 +101,29 @@ def controller_spec(name: str) -> ControllerSpec:
 def make_controller(
     name: str, params: Mapping[str, Any] | None, model: NominalModel, context: Mapping[str, Any] | None = None
 ) -> Controller:
+    """Build a registered controller from its parameters on a nominal model.
+
+    Parameters
+    ----------
+    name : str
+        Registered controller name (``robust``, ``imsmc``, ``adaptive``, ``mfac``, …).
+    params : Mapping, optional
+        The controller's parameters; defaults for those not given.
+    model : NominalModel
+        ``plant.nominal()``: what the controller may know.
+    context : Mapping, optional
+        Study-level facts (``output``: the matrix ``C``), never ``Δ`` or ``f``.
+
+    Returns
+    -------
+    Controller
+        Ready for :func:`codesign.simulate`.
+
+    Raises
+    ------
+    ConfigError
+        An unknown controller or parameter, or a malformed value.
+    """
     spec = controller_spec(name)
     config = parse_params(spec.config, params, prefix=name)
     return spec.factory(config, model, dict(context or {}))
