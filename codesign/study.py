@@ -24,9 +24,9 @@ from __future__ import annotations
 
 import copy
 import tomllib
-from importlib import resources
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
