@@ -573,7 +573,9 @@ def run_batch(base: dict[str, Any], configs: list[dict[str, Any]]) -> list[dict[
                 params = parse_params(
                     ImsmcConfig, study.controller_params.get("imsmc"), prefix="imsmc"
                 )
-                if study.controllers[0] != "imsmc" or params.solver not in COMPILED_SOLVERS:
+                realism = study.simulator.u_max is not None or study.simulator.noise_std is not None
+                # the compiled loop has no saturation or noise: such runs go to the python engine
+                if study.controllers[0] != "imsmc" or params.solver not in COMPILED_SOLVERS or realism:
                     for i, _ in members:
                         results[i] = _python_result(base, configs[i])
                     continue

@@ -132,3 +132,20 @@ def test_last_bit_differences_give_the_same_text() -> None:
     same = [format_float(v) == format_float(np.nextafter(v, np.inf)) for v in vals]
     assert sum(same) >= 0.999 * len(vals)  # only a value on a rounding boundary can flip
     assert round_floats({"a": [1.23456789012345, True, None, "x"]}) == {"a": [1.23456789, True, None, "x"]}
+
+
+def test_one_copy_of_the_builtin_studies() -> None:
+    root = Path(__file__).resolve().parent.parent
+    assert not list((root / "studies").glob("*.toml")), "built-in studies live in codesign/studies/ only"
+
+
+def test_compiled_engine_hands_realism_runs_to_the_python_engine() -> None:
+    from codesign.compiled import run_batch
+    from codesign.study import load_study_dict
+
+    base = load_study_dict("example1-case1")
+    base.update({"controllers": ["imsmc"], "steps": 40, "u_max": 5.0})
+    config = {"controller": "imsmc", "delta": 0.8, "x0": [-1.0, 1.0, -5.0], "disturbance_scale": 1.0,
+              "set": {}}
+    (res,) = run_batch(base, [config])
+    assert res["engine"] == "python" and res["metrics"]["max_abs_u"] <= 5.0
