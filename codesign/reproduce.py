@@ -23,7 +23,9 @@ from codesign.study import Study, load_study
 
 __all__ = ["FigureSpec", "FIGURES", "DEFAULT_OUT", "run_figures", "summary_rows", "reproduce"]
 
-DEFAULT_OUT = Path(__file__).resolve().parent.parent / "paper_figures" / "output"
+_CHECKOUT_OUT = Path(__file__).resolve().parent.parent / "paper_figures" / "output"
+#: the checkout's committed folder; an installed package (no checkout) writes under the cwd
+DEFAULT_OUT = _CHECKOUT_OUT if _CHECKOUT_OUT.parent.is_dir() else Path("paper_figures") / "output"
 
 
 @dataclass(frozen=True)

@@ -152,6 +152,8 @@ def trajectory_csv(run: ControllerRun, output: np.ndarray | None = None) -> tupl
 
 def _git_revision() -> str | None:
     root = Path(__file__).resolve().parent.parent
+    if not (root / "pyproject.toml").is_file():  # an installed package: site-packages is no checkout
+        return None
     try:
         rev = subprocess.run(
             ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=5, check=True
