@@ -3,8 +3,10 @@
 Runs write atomically: everything goes to a sibling temporary folder that replaces the
 target in one rename, so an interrupted run never leaves a half-written folder. A target
 that exists and is not a codesign output (no ``provenance.json``) is refused unless
-``force``. CSVs are deterministic: floats as ``repr`` (shortest round-trip), no times;
-per-step timings (columns ending in ``_us``) go to ``<controller>.timing.csv`` instead.
+``force``. CSVs and metrics.json are machine-independent: floats to :data:`SIGNIFICANT_DIGITS`
+significant digits with magnitudes below :data:`ZERO_BELOW` written as 0 (:func:`format_float`),
+no times; per-step timings (columns ending in ``_us``) go to ``<controller>.timing.csv``,
+which, like ``provenance.json``, is machine-specific and not committed.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ import tomli_w
 
 from codesign.errors import CodesignError
 from codesign.runner import ControllerRun
-from codesign.tables import csv_cell
+from codesign.tables import csv_cell, round_floats
 
 __all__ = [
     "atomic_dir",
@@ -42,6 +44,10 @@ __all__ = [
 ]
 
 PACKAGES = ("codesign", "casadi", "numpy", "scipy", "cvxpy", "scs", "clarabel", "matplotlib")
+
+
+#: every folder :func:`atomic_dir` writes holds it, so a committed output is known as ours
+OUTPUT_MARKER = ".codesign-output"
 
 
 def trajectory_csv(run: ControllerRun, output: np.ndarray | None = None) -> tuple[str, str | None]:
@@ -84,6 +90,8 @@ def trajectory_csv(run: ControllerRun, output: np.ndarray | None = None) -> tupl
 
 def _git_revision() -> str | None:
     root = Path(__file__).resolve().parent.parent
+    if not (root / "pyproject.toml").is_file():  # an installed package: site-packages is no checkout
+        return None
     try:
         rev = subprocess.run(
             ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=5, check=True
@@ -142,7 +150,8 @@ def check_out(target: Path, force: bool = False) -> None:
     target = Path(target).absolute()
     if target.exists() and not target.is_dir():
         raise CodesignError(f"--out {target}: exists and is not a directory")
-    if target.is_dir() and any(target.iterdir()) and not (target / "provenance.json").exists() and not force:
+    ours = (target / "provenance.json").exists() or (target / OUTPUT_MARKER).exists()
+    if target.is_dir() and any(target.iterdir()) and not ours and not force:
         raise CodesignError(
             f"--out {target}: exists, is not empty and is not a codesign output; use --force to replace it"
         )
@@ -171,6 +180,8 @@ def atomic_dir(target: Path, force: bool = False) -> Iterator[Path]:
         raise CodesignError(f"--out {target}: cannot be written ({exc.strerror})") from None
     try:
         yield tmp
+        # a constant marker: commit-stable (provenance.json is machine-specific and not committed)
+        (tmp / OUTPUT_MARKER).write_text("written by codesign\n", encoding="utf-8")
         if target.exists():
             old = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.old-"))
             os.replace(target, old / "x")
@@ -200,7 +211,7 @@ def write_run(
         if timing is not None:
             (out / f"{name}.timing.csv").write_text(timing, encoding="utf-8", newline="\n")
         metrics[name] = {"params": run.params, **run.modules, "metrics": run.metrics}
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
+    (out / "metrics.json").write_text(json.dumps(round_floats(metrics), indent=2) + "\n", encoding="utf-8")
     (out / "study.toml").write_text(tomli_w.dumps(_tomlable(study_raw)), encoding="utf-8")
     (out / "provenance.json").write_text(
         json.dumps(provenance(seed, extra_provenance), indent=2) + "\n", encoding="utf-8"

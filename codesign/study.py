@@ -1,4 +1,7 @@
-"""Studies: a TOML description of one experiment, built-ins in ``studies/``, overrides.
+"""Studies: a TOML description of one experiment, built-ins in ``codesign/studies/``, overrides.
+
+The built-ins are package data (found through :mod:`importlib.resources`), so an installed
+wheel finds them without a checkout.
 
 A study file::
 
@@ -22,7 +25,8 @@ from __future__ import annotations
 import copy
 import tomllib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +36,7 @@ from codesign.errors import ConfigError
 from codesign.metrics import MetricsConfig, MetricSettings
 from codesign.params import parse_params
 from codesign.plant import Plant, as_matrix
+from codesign.realism import SimulatorOptions
 
 __all__ = [
     "Study",
@@ -44,18 +49,49 @@ __all__ = [
     "build_study",
 ]
 
-STUDIES_DIR = Path(__file__).resolve().parent.parent / "studies"
+STUDIES_DIR = Path(str(resources.files("codesign") / "studies"))
+
+#: ``KEY=VALUE`` strings or a mapping of dotted keys to values
+Overrides = Sequence[str] | Mapping[str, Any]
 
 MAX_STEPS = 10_000_000  # a run keeps its whole trajectory in memory
 
 TOP_LEVEL = {
     "name", "description", "steps", "seed", "x0", "delta", "controllers", "output",
-    "plant", "disturbance", "metrics", "divergence", "paper", "base",
+    "plant", "disturbance", "metrics", "divergence", "paper", "base", "u_max", "noise_std",
 }
 
 
 @dataclass(frozen=True)
 class Study:
+    """A validated study (:func:`load_study`): plant, initial state, controllers, settings.
+
+    Parameters
+    ----------
+    name, description : str
+        Name and one-line description.
+    plant : Plant
+        The true plant.
+    x0 : ndarray, shape (nx,)
+        Initial state.
+    steps, seed : int
+        Number of steps, and the seed (measurement noise).
+    controllers : tuple of str
+        The controllers to run.
+    controller_params : Mapping
+        Each controller's parameter table.
+    metrics : MetricsConfig
+        Metric settings.
+    output : ndarray or None
+        Output matrix ``C`` (Example 2).
+    divergence : float
+        Divergence threshold on ``‖x‖``.
+    raw : Mapping
+        The resolved study table, as written to ``study.toml``.
+    simulator : SimulatorOptions
+        Actuator saturation and measurement noise.
+    """
+
     name: str
     description: str
     plant: Plant
@@ -68,9 +104,16 @@ class Study:
     output: np.ndarray | None
     divergence: float
     raw: Mapping[str, Any]  # the resolved study, as written to study.toml
+    simulator: SimulatorOptions = field(default_factory=SimulatorOptions)
 
     def context(self) -> dict[str, Any]:
-        """What a controller may know beyond the nominal model (never Δ or f)."""
+        """What a controller may know beyond the nominal model (never Δ or f).
+
+        Returns
+        -------
+        dict
+            ``{"output": C or None}``.
+        """
         return {"output": self.output}
 
     def metric_settings(self, plant: Plant | None = None) -> MetricSettings:
@@ -90,6 +133,13 @@ class Study:
 
 
 def builtin_studies() -> dict[str, Path]:
+    """The built-in studies shipped in the package (``codesign/studies/*.toml``).
+
+    Returns
+    -------
+    dict of str to Path
+        Study name → its file.
+    """
     return {p.stem: p for p in sorted(STUDIES_DIR.glob("*.toml"))}
 
 
@@ -140,14 +190,27 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     return key.split("."), value
 
 
-def apply_overrides(data: Mapping[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
-    """A copy of ``data`` with each ``KEY=VALUE`` applied; an unknown top-level key is an error
-    (controller and table keys are checked when the study is built)."""
+def apply_overrides(data: Mapping[str, Any], overrides: Overrides) -> dict[str, Any]:
+    """A copy of ``data`` with each override applied.
+
+    Parameters
+    ----------
+    data : Mapping
+        A raw study table.
+    overrides : sequence of str or Mapping
+        ``KEY=VALUE`` strings (VALUE read as TOML, else as a string), or a mapping from
+        dotted keys to Python values (``{"delta": 2.0, "robust.mu0": 0.2}``).
+
+    Returns
+    -------
+    dict
+        The overridden table. An unknown top-level key is an error (controller and table keys
+        are checked when the study is built).
+    """
     from codesign.controllers.base import CONTROLLERS
 
     out = copy.deepcopy(dict(data))
-    for text in overrides:
-        path, value = parse_override(text)
+    for path, value in _override_items(overrides):
         if path[0] not in TOP_LEVEL and path[0] not in CONTROLLERS:
             raise ConfigError(f"--set {'.'.join(path)}", f"unknown key {path[0]!r}")
         if path[0] == "base":  # resolved when the file is read: an override would be ignored
@@ -162,7 +225,41 @@ def apply_overrides(data: Mapping[str, Any], overrides: Sequence[str]) -> dict[s
     return out
 
 
-def load_study(spec: str | Path, overrides: Sequence[str] = (), warn: bool = True) -> Study:
+def _override_items(overrides: Overrides) -> list[tuple[list[str], Any]]:
+    if isinstance(overrides, Mapping):
+        items = []
+        for key, value in overrides.items():
+            if not isinstance(key, str) or not key or any(not part for part in key.split(".")):
+                raise ConfigError("overrides", f"expected dotted string keys, got {key!r}")
+            items.append((key.split("."), copy.deepcopy(value)))
+        return items
+    if isinstance(overrides, str):
+        overrides = [overrides]
+    return [parse_override(text) for text in overrides]
+
+
+def load_study(spec: str | Path, overrides: Overrides = (), warn: bool = True) -> Study:
+    """Load a built-in study by name, or a TOML file, with overrides, and validate it.
+
+    Parameters
+    ----------
+    spec : str or Path
+        A built-in study name (``codesign.builtin_studies()``) or a path to a ``.toml`` file.
+    overrides : sequence of str or Mapping, optional
+        ``["delta=2", "robust.mu0=0.2"]`` or ``{"delta": 2, "robust.mu0": 0.2}``.
+    warn : bool, optional
+        Warn when ``ΔᵀΔ ≤ I`` is violated.
+
+    Returns
+    -------
+    Study
+        The validated study.
+
+    Raises
+    ------
+    ConfigError
+        An unknown study or key, or a malformed field.
+    """
     return build_study(apply_overrides(load_study_dict(spec), overrides), warn=warn)
 
 
@@ -186,14 +283,15 @@ def build_study(data: Mapping[str, Any], warn: bool = True) -> Study:
     if not isinstance(plant_t, Mapping):
         raise ConfigError("plant", "expected a table with A, B (and D, E)")
     for key in plant_t:
-        if key not in {"A", "B", "D", "E"}:
-            raise ConfigError(f"plant.{key}", "unknown key (expected A, B, D, E)")
+        if key not in {"A", "B", "D", "E", "dt", "continuous"}:
+            raise ConfigError(f"plant.{key}", "unknown key (expected A, B, D, E, dt, continuous)")
     dist = data.get("disturbance", [])
     if not isinstance(dist, list):
         raise ConfigError("disturbance", "expected an array of tables [[disturbance]]")
     plant = Plant.from_data(
         plant_t.get("A"), plant_t.get("B"), plant_t.get("D"), plant_t.get("E"),
         delta=data.get("delta", 0.0), disturbance=dist, warn=warn,
+        dt=plant_t.get("dt"), continuous=plant_t.get("continuous"),
     )
     x0 = as_matrix(data.get("x0", [0.0] * plant.nx), "x0", (plant.nx, 1)).ravel()
     steps = _int(data, "steps", 200, 1, MAX_STEPS)
@@ -219,7 +317,9 @@ def build_study(data: Mapping[str, Any], warn: bool = True) -> Study:
     div = data.get("divergence", 1e6)
     if not isinstance(div, int | float) or isinstance(div, bool) or not div > 0:
         raise ConfigError("divergence", f"expected a number > 0, got {div!r}")
+    sim = SimulatorOptions.from_data(data.get("u_max"), data.get("noise_std"), plant.nu, plant.nx, seed)
     return Study(
+        simulator=sim,
         name=str(data.get("name", "study")),
         description=str(data.get("description", "")),
         plant=plant,

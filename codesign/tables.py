@@ -1,9 +1,11 @@
 """Table cells, CSV text and JSON-safe values: the one place each is formatted.
 
-CSV cells are deterministic: floats by ``repr`` (the shortest string that round-trips), an
-empty cell for ``None``. Markdown cells take a format spec and a word for ``None``. JSON
-values are plain Python: arrays and NumPy scalars become lists and numbers, dataclasses
-dicts, and (with ``finite=True``) a non-finite float becomes ``None`` (strict JSON).
+CSV cells are the same bytes on every machine: floats to :data:`SIGNIFICANT_DIGITS`
+significant digits, magnitudes below :data:`ZERO_BELOW` as ``0`` (:func:`format_float`; JSON
+files round their floats the same way, :func:`round_floats`), an empty cell for ``None``.
+Markdown cells take a format spec and a word for ``None``. JSON values are plain Python:
+arrays and NumPy scalars become lists and numbers, dataclasses dicts, and (with
+``finite=True``) a non-finite float becomes ``None`` (strict JSON).
 """
 
 from __future__ import annotations
@@ -17,11 +19,68 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["csv_cell", "csv_text", "md_cell", "jsonable"]
+__all__ = [
+    "SIGNIFICANT_DIGITS", "ZERO_BELOW", "csv_cell", "csv_text", "format_float", "jsonable", "md_cell", "round_floats",
+]
+
+#: BLAS, LAPACK and the NLP solvers' last-bit differences reach ~1e-13 relative after a few
+#: hundred closed-loop steps; 10 digits (5e-11 relative rounding) leave a margin of ~100×.
+SIGNIFICANT_DIGITS = 10
+#: a value this small is round-off (a converged state, an s(k) at machine zero): its digits are noise
+ZERO_BELOW = 1e-12
+
+
+def format_float(v: float, digits: int = SIGNIFICANT_DIGITS, zero_below: float = ZERO_BELOW) -> str:
+    """A float as text that is the same on every machine.
+
+    Parameters
+    ----------
+    v : float
+        The value.
+    digits : int, optional
+        Significant digits (default :data:`SIGNIFICANT_DIGITS`).
+    zero_below : float, optional
+        Magnitudes below it are written ``0`` (default :data:`ZERO_BELOW`).
+
+    Returns
+    -------
+    str
+        ``format(v, '.{digits}g')``, ``0`` for tiny values and ``-0``, ``nan``/``inf``/``-inf``.
+    """
+    v = float(v)
+    if math.isfinite(v) and abs(v) < zero_below:
+        return "0"
+    return format(v, f".{digits}g")
+
+
+def round_floats(value: Any, digits: int = SIGNIFICANT_DIGITS) -> Any:
+    """``value`` with every float rounded as :func:`format_float` writes it (for JSON files).
+
+    Parameters
+    ----------
+    value : Any
+        Nested dicts, lists, tuples and scalars.
+    digits : int, optional
+        Significant digits.
+
+    Returns
+    -------
+    Any
+        The same structure; floats replaced by ``float(format_float(x))``.
+    """
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, float | np.floating):
+        return float(format_float(value, digits))
+    if isinstance(value, Mapping):
+        return {k: round_floats(v, digits) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [round_floats(v, digits) for v in value]
+    return value
 
 
 def csv_cell(v: Any) -> str:
-    """One CSV cell: ``repr`` of a float (NumPy floats included), ``""`` for ``None``.
+    """One CSV cell: a float (NumPy floats included) by :func:`format_float`, ``""`` for ``None``.
 
     Parameters
     ----------
@@ -36,7 +95,7 @@ def csv_cell(v: Any) -> str:
     if v is None:
         return ""
     if isinstance(v, float | np.floating):
-        return repr(float(v))
+        return format_float(v)
     return str(v)
 
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from codesign.runner import ControllerRun, run_controller
 from codesign.study import Study, load_study
-from codesign.tables import jsonable
+from codesign.tables import jsonable, round_floats
 
 __all__ = [
     "VERDICTS",
@@ -217,7 +217,7 @@ def ledger_json(entries: Sequence[Entry]) -> str:
     str
         ``claims.json``'s text.
     """
-    return json.dumps([asdict(e) for e in entries], indent=2, ensure_ascii=False) + "\n"
+    return json.dumps(round_floats([asdict(e) for e in entries]), indent=2, ensure_ascii=False) + "\n"
 
 
 def _cell(text: str) -> str:
