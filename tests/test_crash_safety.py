@@ -84,7 +84,8 @@ def _stored(db: Path) -> list[tuple[str, str]]:
 
 def test_workers_killed_then_the_parent_killed_then_resume(tmp_path: Path) -> None:
     db = tmp_path / "s.db"
-    cmd = _sweep(db, "--delta", "-3:3:25", "--x0-samples", "8", "--jobs", "2", "--chunk-size", "2")
+    # 610 runs: enough that the sweep is still going after the workers die (at ~60 runs/s)
+    cmd = _sweep(db, "--delta", "-3:3:61", "--x0-samples", "10", "--jobs", "2", "--chunk-size", "2")
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         _wait(lambda: _count(db) >= 20 and len(_workers(proc.pid)) >= 2, proc)
@@ -98,13 +99,13 @@ def test_workers_killed_then_the_parent_killed_then_resume(tmp_path: Path) -> No
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
-    killed_at = _count(db)
-    assert killed_at < 200
+    killed_at, total = _count(db), 61 * 10
+    assert killed_at < total
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
     assert done.returncode == 0, done.stderr
-    assert f"200 configs, {killed_at} already stored, {200 - killed_at} run" in done.stderr
+    assert f"{total} configs, {killed_at} already stored, {total - killed_at} run" in done.stderr
     rows = _stored(db)
-    assert len(rows) == len({h for h, _ in rows}) == 200  # nothing lost, nothing twice
+    assert len(rows) == len({h for h, _ in rows}) == total  # nothing lost, nothing twice
     assert {s for _, s in rows} <= {"ok", "diverged"}  # the killed runs were rerun, not blamed
 
 
