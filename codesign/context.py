@@ -185,6 +185,19 @@ class SymbolicContext:
     Plant: ``A``, ``B``, ``D``, ``E`` (the nominal model's matrices), ``T`` (nx × nx, the
     regular-form transform), ``model`` (for offline designs: a reference surface, a Lemma 1
     certificate). ``layout`` (:class:`Layout`), ``params`` (the formulation's frozen config).
+
+    Parameters
+    ----------
+    layout : Layout
+        Sizes and slices of ``w`` and ``p``.
+    params : dataclass
+        The formulation's parameters.
+    model : NominalModel
+        The nominal model.
+    w : casadi.SX
+        The decision vector (nw × 1).
+    p : casadi.SX
+        The parameter vector (np × 1).
     """
 
     layout: Layout

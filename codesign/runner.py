@@ -35,13 +35,14 @@ class ControllerRun:
         What the simulator recorded.
     metrics : dict
         :func:`codesign.metrics.compute_metrics` plus the controller's run-level counters.
+    modules : dict, optional
+        Which module provided each plug-in: ``controller_module`` (and ``formulation_module``,
+        ``solver_module`` when the parameters name a registered formulation or solver).
     """
 
     name: str
     trajectory: Trajectory
     metrics: dict[str, Any]
-    #: which module provided each plug-in: ``controller_module`` (and ``formulation_module``,
-    #: ``solver_module`` when the parameters name a registered formulation or solver)
     modules: dict[str, str] = field(default_factory=dict)
 
     @property

@@ -49,24 +49,39 @@ class SoftConstraint:
 class ProblemSpec:
     """What a formulation returns.
 
-    - ``residual``: a vector; least-squares solvers minimise ``‖residual‖²``.
-    - ``objective``: a scalar for general solvers; leave ``None`` for pure least squares
-      (the objective is then ``‖residual‖²``). Giving an objective makes the problem
-      non-least-squares: Gauss-Newton and LM refuse it.
-    - ``g``, ``lbg``, ``ubg``: hard general constraints ``lbg ≤ g(w, p) ≤ ubg`` (IPOPT/SQP
-      natively, Gauss-Newton/LM by the solver's documented penalty fallback).
-    - ``lbw``, ``ubw``: box bounds on the full ``w`` (length nw; ``None`` = free).
-    - ``slack``, ``lbs``, ``ubs``: extra decision variables (an ``SX`` column from
-      :meth:`codesign.context.SymbolicContext.slack`) and their bounds (``None`` = free);
-      free in every sub-problem, started at 0, not part of ``w``.
-    - ``soft``: :class:`SoftConstraint` s, turned into residual rows (least squares) or
-      objective terms by :func:`check_spec`.
-    - ``clip_mu0``: apply Algorithm 1's μ0 rule (≥ 1 → 0.99, ≤ 0 → 0.01, then re-solve L, G).
-    - ``feasibility_tol``: when set, the constraints and bounds are hard: a returned point that
-      violates ``lbg ≤ g ≤ ubg`` or ``lbw ≤ w ≤ ubw`` by more than this is a failed solve
-      (status ``infeasible``, the step falls back). Use it when a penalty method's near-miss
-      would break what the constraint guarantees (``certified``).
-    - ``description``: one line for metrics.json.
+    Parameters
+    ----------
+    residual : casadi.SX, optional
+        A vector; least-squares solvers minimise ``‖residual‖²``.
+    objective : casadi.SX, optional
+        A scalar for general solvers; ``None`` for pure least squares (the objective is then
+        ``‖residual‖²``). Giving one makes the problem non-least-squares: Gauss-Newton and LM
+        refuse it.
+    g : casadi.SX, optional
+        Hard general constraints ``lbg ≤ g(w, p) ≤ ubg`` (IPOPT/SQP natively, Gauss-Newton/LM
+        by the solver's documented penalty fallback).
+    lbg, ubg : float or array_like, optional
+        Their bounds.
+    lbw, ubw : ndarray, optional
+        Box bounds on the full ``w`` (length nw; ``None`` = free).
+    slack : casadi.SX, optional
+        Extra decision variables (an ``SX`` column from
+        :meth:`codesign.context.SymbolicContext.slack`): free in every sub-problem, started at
+        0, not part of ``w``.
+    lbs, ubs : float or array_like, optional
+        The slacks' bounds (``None`` = free).
+    soft : tuple of SoftConstraint, optional
+        Soft constraints, turned into residual rows (least squares) or objective terms by
+        :func:`check_spec`.
+    clip_mu0 : bool, optional
+        Apply Algorithm 1's μ0 rule (≥ 1 → 0.99, ≤ 0 → 0.01, then re-solve L, G).
+    feasibility_tol : float, optional
+        When set, the constraints and bounds are hard: a returned point that violates
+        ``lbg ≤ g ≤ ubg`` or ``lbw ≤ w ≤ ubw`` by more than this is a failed solve (status
+        ``infeasible``, the step falls back). Use it when a penalty method's near-miss would
+        break what the constraint guarantees (``certified``).
+    description : str, optional
+        One line for metrics.json.
     """
 
     residual: ca.SX | None = None

@@ -50,7 +50,9 @@ def format_float(v: float, digits: int = SIGNIFICANT_DIGITS, zero_below: float =
     v = float(v)
     if math.isfinite(v) and abs(v) < zero_below:
         return "0"
-    return format(v, f".{digits}g")
+    text = format(v, f".{digits}g")
+    # rounding up near the largest float would write inf for a finite value
+    return repr(v) if math.isfinite(v) and not math.isfinite(float(text)) else text
 
 
 def round_floats(value: Any, digits: int = SIGNIFICANT_DIGITS) -> Any:

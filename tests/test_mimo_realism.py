@@ -140,12 +140,13 @@ def test_one_copy_of_the_builtin_studies() -> None:
 
 
 def test_compiled_engine_hands_realism_runs_to_the_python_engine() -> None:
-    from codesign.compiled import run_batch
     from codesign.study import load_study_dict
+    from codesign.sweep.compiled_engine import run_batch
+    from codesign.sweep.executors import run_one
 
     base = load_study_dict("example1-case1")
     base.update({"controllers": ["imsmc"], "steps": 40, "u_max": 5.0})
     config = {"controller": "imsmc", "delta": 0.8, "x0": [-1.0, 1.0, -5.0], "disturbance_scale": 1.0,
               "set": {}}
-    (res,) = run_batch(base, [config])
+    (res,) = run_batch(base, [config], python=lambda cfg: run_one(base, ("", cfg)))
     assert res["engine"] == "python" and res["metrics"]["max_abs_u"] <= 5.0

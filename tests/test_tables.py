@@ -16,8 +16,15 @@ from codesign.tables import csv_cell, csv_text, jsonable, md_cell
 
 
 @given(st.floats(allow_nan=False))
-def test_csv_cell_round_trips_floats(v: float) -> None:
-    assert float(csv_cell(v)) == v and float(csv_cell(np.float64(v))) == v
+def test_csv_cell_keeps_ten_significant_digits(v: float) -> None:
+    back = float(csv_cell(v))
+    assert csv_cell(np.float64(v)) == csv_cell(v)
+    if abs(v) < 1e-12:
+        assert back == 0.0
+    elif math.isinf(v):
+        assert back == v
+    else:  # 10 significant digits: relative rounding error at most half a unit in the 10th digit
+        assert abs(back - v) <= 5e-10 * abs(v)
 
 
 # a bare "\r" is not quoted by Python 3.11's csv module with "\n" line ends; no cell holds one
