@@ -2,8 +2,9 @@
 
 Runs write atomically: everything goes to a sibling temporary folder that replaces the
 target in one rename, so an interrupted run never leaves a half-written folder. A target
-that exists and is not a codesign output (no ``provenance.json``) is refused unless
-``force``. CSVs are deterministic: floats as ``repr`` (shortest round-trip), no times;
+that exists and is not a codesign output (no marker :data:`codesign.paths.MARKER` with the
+run id of its ``provenance.json``), or holds files its marker does not list, is refused
+unless ``force``. CSVs are deterministic: floats as ``repr`` (shortest round-trip), no times;
 per-step timings (columns ending in ``_us``) go to ``<controller>.timing.csv`` instead.
 """
 
@@ -27,6 +28,7 @@ import numpy as np
 import tomli_w
 
 from codesign.errors import CodesignError
+from codesign.paths import check_target, new_run_id, owned_output, write_marker
 from codesign.runner import ControllerRun
 
 __all__ = [
@@ -143,19 +145,30 @@ def write_text_atomic(path: Path, text: str) -> None:
 
 def check_out(target: Path, force: bool = False) -> None:
     """Refuse an output folder :func:`atomic_dir` would refuse, before any work is done
-    (a long run must not end in "cannot be written")."""
-    target = Path(target).absolute()
-    if target.exists() and not target.is_dir():
-        raise CodesignError(f"--out {target}: exists and is not a directory")
-    if target.is_dir() and any(target.iterdir()) and not (target / "provenance.json").exists() and not force:
-        raise CodesignError(
-            f"--out {target}: exists, is not empty and is not a codesign output; use --force to replace it"
-        )
+    (a long run must not end in "cannot be written").
+
+    Parameters
+    ----------
+    target : Path
+        The ``--out`` folder.
+    force : bool
+        Replace a folder that is not a codesign output (or holds files it did not write).
+    """
+    target = check_target(target, "--out", folder=True)
+    if target.is_dir() and any(target.iterdir()) and not force:
+        owned, foreign = owned_output(target)
+        if not owned:
+            raise CodesignError(
+                f"--out {target}: exists, is not empty and is not a codesign output; use --force to replace it"
+            )
+        if foreign:
+            raise CodesignError(
+                f"--out {target}: holds files codesign did not write ({', '.join(foreign[:3])}"
+                f"{', …' if len(foreign) > 3 else ''}); use --force to replace it"
+            )
     parent = target.parent
     while not parent.exists():
         parent = parent.parent
-    if not parent.is_dir():
-        raise CodesignError(f"--out {target}: cannot be written ({parent} is not a directory)")
     try:  # a probe: permissions, read-only or pseudo file systems (/proc), full disks
         os.rmdir(tempfile.mkdtemp(dir=parent, prefix=".codesign-probe-"))
     except OSError as exc:
@@ -166,7 +179,24 @@ def check_out(target: Path, force: bool = False) -> None:
 
 @contextlib.contextmanager
 def atomic_dir(target: Path, force: bool = False) -> Iterator[Path]:
-    """Yield a fresh sibling folder; on success it replaces ``target`` in one swap."""
+    """Yield a fresh sibling folder; on success it replaces ``target`` in one swap.
+
+    The run id goes into the folder's ``provenance.json`` and its marker
+    (:func:`codesign.paths.write_marker`), which lists every file written. An ``OSError``
+    while writing (a full disk) becomes one line; the previous output is untouched.
+
+    Parameters
+    ----------
+    target : Path
+        The output folder.
+    force : bool
+        Replace a folder that is not a codesign output.
+
+    Returns
+    -------
+    Iterator of Path
+        The temporary folder to write into.
+    """
     target = Path(target).absolute()
     check_out(target, force)
     try:
@@ -176,6 +206,12 @@ def atomic_dir(target: Path, force: bool = False) -> Iterator[Path]:
         raise CodesignError(f"--out {target}: cannot be written ({exc.strerror})") from None
     try:
         yield tmp
+        run_id = new_run_id()
+        prov = tmp / "provenance.json"
+        if prov.exists():
+            data = json.loads(prov.read_text(encoding="utf-8"))
+            prov.write_text(json.dumps({**data, "run_id": run_id}, indent=2) + "\n", encoding="utf-8")
+        write_marker(tmp, run_id)
         if target.exists():
             old = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.old-"))
             os.replace(target, old / "x")
@@ -183,6 +219,12 @@ def atomic_dir(target: Path, force: bool = False) -> Iterator[Path]:
             shutil.rmtree(old, ignore_errors=True)
         else:
             os.replace(tmp, target)
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise CodesignError(
+            f"--out {target}: cannot write the results ({exc.strerror or exc}); nothing was kept "
+            "and the previous output is untouched"
+        ) from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -31,6 +31,7 @@ import numpy as np
 from codesign.errors import ConfigError
 from codesign.metrics import MetricsConfig
 from codesign.params import parse_params
+from codesign.paths import check_name, slug
 from codesign.plant import Plant, as_matrix
 
 __all__ = [
@@ -78,12 +79,30 @@ def builtin_studies() -> dict[str, Path]:
     return {p.stem: p for p in sorted(STUDIES_DIR.glob("*.toml"))}
 
 
-def load_study_dict(spec: str | Path) -> dict[str, Any]:
-    """The raw table of a built-in study name or a TOML file path."""
+def load_study_dict(spec: str | Path, _chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """The raw table of a built-in study name or a TOML file path.
+
+    ``base`` names a built-in study or a TOML path relative to the folder of the file that
+    names it (not the working folder); a cycle of ``base`` references is an error.
+
+    Parameters
+    ----------
+    spec : str or Path
+        A built-in study name or a ``.toml`` path.
+
+    Returns
+    -------
+    dict
+        The study table, ``base`` resolved (deep merge, this file's keys win).
+    """
     builtins = builtin_studies()
     path = builtins.get(str(spec)) if str(spec) in builtins else Path(spec)
     if not path.is_file():
         raise ConfigError("study", f"unknown study {str(spec)!r} (built-ins: {', '.join(builtins)}; or a .toml path)")
+    real = path.resolve()
+    if real in _chain:
+        cycle = " -> ".join(p.stem for p in (*_chain, real))
+        raise ConfigError("base", f"expected no cycle of base studies, got {cycle}")
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
@@ -92,12 +111,15 @@ def load_study_dict(spec: str | Path) -> dict[str, Any]:
         raise ConfigError(f"study {path.name}", f"expected UTF-8 text (byte {exc.start} is not)") from None
     except OSError as exc:
         raise ConfigError(f"study {path.name}", f"cannot be read ({exc.strerror})") from None
-    data.setdefault("name", path.stem)
+    data.setdefault("name", slug(path.stem))
     if "base" in data:  # inherit from another study, this file's keys win (deep merge)
         base = data.pop("base")
         if not isinstance(base, str) or base == path.stem:
             raise ConfigError("base", f"expected the name of another study, got {base!r}")
-        data = _merge(load_study_dict(base), data)
+        near = real.parent / base  # a path is relative to this file's folder, never the working folder
+        if base not in builtins and not near.is_file():
+            raise ConfigError("study", f"unknown study {base!r} (built-ins: {', '.join(builtins)}; or a .toml path)")
+        data = _merge(load_study_dict(base if base in builtins else near, (*_chain, real)), data)
     return data
 
 
@@ -207,7 +229,7 @@ def build_study(data: Mapping[str, Any], warn: bool = True) -> Study:
     if not isinstance(div, int | float) or isinstance(div, bool) or not div > 0:
         raise ConfigError("divergence", f"expected a number > 0, got {div!r}")
     return Study(
-        name=str(data.get("name", "study")),
+        name=check_name(data.get("name", "study")),
         description=str(data.get("description", "")),
         plant=plant,
         x0=x0,

@@ -100,11 +100,28 @@ def test_an_existing_codesign_output_is_replaced_whole(tmp_path: Path) -> None:
     out = tmp_path / "run"
     assert _run(out) == 0
     assert (out / "example1-case1.png").exists()
-    (out / "stale.txt").write_text("from an older run")
-    assert _run(out, "--no-plot", "--set", "robust.mu0=0.2") == 0
-    assert {p.name for p in out.iterdir()} == {"robust.csv", "metrics.json", "study.toml", "provenance.json"}
+    assert _run(out, "--no-plot", "--set", "robust.mu0=0.2") == 0  # the old figure does not survive
+    assert {p.name for p in out.iterdir()} == {"robust.csv", "metrics.json", "study.toml", "provenance.json",
+                                               ".codesign-run"}
     assert json.loads((out / "metrics.json").read_text())["robust"]["params"]["mu0"] == 0.2
     assert [p.name for p in tmp_path.iterdir()] == ["run"]  # no temporary folder left beside it
+
+
+def test_files_codesign_did_not_write_are_never_deleted_without_force(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    assert _run(out, "--no-plot") == 0
+    (out / "thesis.tex").write_text("mine")
+    assert _run(out, "--no-plot") == 2
+    assert (out / "thesis.tex").read_text() == "mine"
+    # a provenance.json alone does not make a folder a codesign output
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "provenance.json").write_text("{}")
+    (other / "thesis.tex").write_text("mine")
+    assert _run(other, "--no-plot") == 2 and (other / "thesis.tex").exists()
+    # nor does a marker whose run id is not the one in provenance.json
+    (other / ".codesign-run").write_text(json.dumps({"run_id": "x", "files": ["thesis.tex"]}))
+    assert _run(other, "--no-plot") == 2 and (other / "thesis.tex").exists()
 
 
 def test_a_foreign_folder_needs_force_and_an_empty_one_does_not(tmp_path: Path) -> None:

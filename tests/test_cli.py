@@ -22,7 +22,7 @@ def test_run_robust_writes_the_contracted_files(study: str, tmp_path: Path) -> N
     out = tmp_path / "run"
     assert main(["run", study, "--controllers", "robust", "--out", str(out)]) == 0
     assert {p.name for p in out.iterdir()} == {
-        "robust.csv", "metrics.json", "study.toml", "provenance.json", f"{study}.png"}
+        "robust.csv", "metrics.json", "study.toml", "provenance.json", f"{study}.png", ".codesign-run"}
     rows = list(csv.reader((out / "robust.csv").open()))
     assert rows[0][:6] == ["k", "x1", "x2", "x3", "u1", "s1"]
     assert len(rows) == 1 + 201 and rows[1][0] == "0" and rows[-1][0] == "200"
