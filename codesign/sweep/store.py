@@ -30,12 +30,14 @@ reliable on network file systems: keep the store on a local disk.
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import json
 import os
 import socket
 import sqlite3
 import time
+import urllib.parse
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -43,7 +45,7 @@ from typing import Any
 from codesign.errors import CodesignError
 from codesign.sweep.grid import canonical_json
 
-__all__ = ["SweepStore", "open_readonly", "STATUSES", "SCHEMA_VERSION", "utc_now"]
+__all__ = ["SweepStore", "open_readonly", "real_store_path", "store_uri", "STATUSES", "SCHEMA_VERSION", "utc_now"]
 
 SCHEMA_VERSION = "1"
 STATUSES = ("ok", "diverged", "failed")
@@ -106,19 +108,34 @@ def utc_now() -> str:
     return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
 
 
-class _Lock:
-    """An exclusive, non-blocking ``flock`` on ``<store>.lock``; the file says who holds it."""
+def _open_nofollow(path: Path, flags: int, flag: str, what: str) -> int:
+    """``os.open`` that never follows a symbolic link; every failure is one line."""
+    try:
+        return os.open(path, flags | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            reason = "is a symbolic link; not following it"
+        elif exc.errno == errno.EISDIR or path.is_dir():
+            reason = "is a folder, expected a file"
+        else:
+            reason = f"cannot be opened for writing ({exc.strerror})"
+        raise CodesignError(f"{flag}: {what} {path} {reason}") from None
 
-    def __init__(self, store: Path) -> None:
+
+class _Lock:
+    """An exclusive, non-blocking ``flock`` on ``<real store path>.lock`` (opened without
+    following a symbolic link); the file says who holds it."""
+
+    def __init__(self, store: Path, shown: Path) -> None:
         self.path = store.with_name(store.name + ".lock")
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        fd = _open_nofollow(self.path, os.O_RDWR | os.O_CREAT, f"--store {shown}", "lock file")
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             holder = os.pread(fd, 200, 0).decode("utf-8", "replace").strip() or "another process"
             os.close(fd)
             raise CodesignError(
-                f"--store {store}: in use by another sweep ({holder}); wait for it to finish "
+                f"--store {shown}: in use by another sweep ({holder}); wait for it to finish "
                 "or use another store"
             ) from None
         os.ftruncate(fd, 0)
@@ -130,6 +147,58 @@ class _Lock:
     def release(self) -> None:
         os.ftruncate(self.fd, 0)
         os.close(self.fd)  # closing the descriptor drops the flock
+
+
+def store_uri(path: Path, mode: str) -> str:
+    """An SQLite ``file:`` URI naming exactly ``path`` (percent-escaped: ``%20``, ``#``, ``?``
+    stay literal characters of the file name; no URI parameter can be smuggled in).
+
+    Parameters
+    ----------
+    path : Path
+        The store file (absolute).
+    mode : str
+        ``"rwc"`` (the writer) or ``"ro"`` (a reader).
+
+    Returns
+    -------
+    str
+        ``file:/abs/path?mode=…``.
+    """
+    return f"file:{urllib.parse.quote(str(path), safe='/')}?mode={mode}"
+
+
+def real_store_path(path: Path | str, flag: str = "--store") -> Path:
+    """The real file behind a ``--store`` path: validated as a plain writable file path, its
+    aliases resolved (symbolic links, ``..``), so one real file has one lock.
+
+    Parameters
+    ----------
+    path : Path or str
+        As the user typed it.
+    flag : str
+        The option named in errors.
+
+    Returns
+    -------
+    Path
+        The absolute, resolved path.
+    """
+    text = os.fspath(path)
+    if text.strip() in ("", ":memory:") or text.startswith("file:"):
+        raise CodesignError(f"{flag} {text!r}: expected a file path (an in-memory or URI store keeps nothing)")
+    given = Path(text)
+    if given.is_symlink() and not given.exists():
+        raise CodesignError(f"{flag} {given}: a dangling symbolic link; not following it")
+    if not given.absolute().parent.is_dir():
+        raise CodesignError(f"{flag} {given}: folder {given.parent} does not exist")
+    real = Path(os.path.realpath(given))
+    if real.is_dir():
+        raise CodesignError(f"{flag} {given}: is a folder, expected a file")
+    for side in (real.with_name(real.name + "-wal"), real.with_name(real.name + "-shm")):
+        if side.is_symlink():
+            raise CodesignError(f"{flag} {given}: {side} is a symbolic link; not following it")
+    return real
 
 
 def _connect(uri: str, path: Path) -> sqlite3.Connection:
@@ -161,16 +230,19 @@ class SweepStore:
 
     def __init__(self, path: Path | str) -> None:
         self.path = Path(path)
-        if self.path.parent != Path("") and not self.path.parent.is_dir():
-            raise CodesignError(f"--store {self.path}: folder {self.path.parent} does not exist")
-        if self.path.is_file() and self.path.stat().st_size > 0:
+        real = real_store_path(path)
+        flag = f"--store {self.path}"
+        if real.is_file() and real.stat().st_size > 0:
             # SQLite takes a short file that is not a database for an empty one and overwrites it
-            with self.path.open("rb") as fh:
+            with real.open("rb") as fh:
                 if fh.read(16) != b"SQLite format 3\x00":
-                    raise CodesignError(f"--store {self.path}: exists and is not an SQLite file; not overwriting it")
-        self._lock = _Lock(self.path)
+                    raise CodesignError(f"{flag}: exists and is not an SQLite file; not overwriting it")
+        if not os.access(real.parent, os.W_OK | os.X_OK):
+            raise CodesignError(f"{flag}: cannot be written (folder {real.parent} is not writable)")
+        self._lock = _Lock(real, self.path)
         try:
-            self.conn = _connect(f"file:{self.path}", self.path)
+            os.close(_open_nofollow(real, os.O_RDWR | os.O_CREAT, flag, "store"))
+            self.conn = _connect(store_uri(real, "rwc"), self.path)
             _check_schema(self.conn, self.path, fresh_ok=True)
             self.conn.execute("PRAGMA journal_mode = WAL")
             self.conn.execute("PRAGMA synchronous = NORMAL")
@@ -182,6 +254,9 @@ class SweepStore:
                     "INSERT OR IGNORE INTO meta (key, value) VALUES ('schema_version', ?)",
                     (SCHEMA_VERSION,),
                 )
+        except sqlite3.Error as exc:
+            self._lock.release()
+            raise CodesignError(f"{flag}: cannot be used as a sweep store ({exc})") from None
         except BaseException:
             self._lock.release()
             raise
@@ -267,8 +342,14 @@ class SweepStore:
             f"VALUES ({', '.join('?' * len(RUN_COLUMNS))}) " + conflict
         )
         before = self.conn.total_changes
-        with self._transaction():
-            self.conn.executemany(sql, (_row(sweep_id, r) for r in results))
+        try:
+            with self._transaction():
+                self.conn.executemany(sql, (_row(sweep_id, r) for r in results))
+        except sqlite3.Error as exc:  # a full disk, a store damaged under us: one line, not a traceback
+            raise CodesignError(
+                f"--store {self.path}: cannot record runs ({exc}); every run committed before is kept, "
+                "rerun the same command to resume"
+            ) from None
         return self.conn.total_changes - before
 
 
@@ -301,11 +382,26 @@ def _row(sweep_id: str, r: Mapping[str, Any]) -> tuple[Any, ...]:
 
 
 def open_readonly(path: Path | str) -> sqlite3.Connection:
-    """A reader's connection (no lock taken; safe while a sweep writes)."""
+    """A reader's connection (no lock taken; safe while a sweep writes).
+
+    Parameters
+    ----------
+    path : Path or str
+        The store file.
+
+    Returns
+    -------
+    sqlite3.Connection
+        Rows as :class:`sqlite3.Row`.
+    """
     path = Path(path)
     if not path.is_file():
         raise CodesignError(f"store {path}: no such file")
-    conn = _connect(f"file:{path}?mode=ro", path)
+    conn = _connect(store_uri(Path(os.path.realpath(path)), "ro"), path)
     conn.row_factory = sqlite3.Row
-    _check_schema(conn, path, fresh_ok=False)
+    try:
+        _check_schema(conn, path, fresh_ok=False)
+    except sqlite3.DatabaseError as exc:
+        conn.close()
+        raise CodesignError(f"store {path}: a corrupted SQLite file ({exc})") from None
     return conn
