@@ -14,7 +14,8 @@ import sys
 import warnings
 from collections.abc import Sequence
 
-from codesign.errors import CodesignError
+from codesign import limits
+from codesign.errors import CodesignError, Terminated, terminate_as_exception
 
 __all__ = ["main", "build_parser"]
 
@@ -45,13 +46,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     warnings.showwarning = _warning_line
     try:
-        return int(args._main(args) or 0)
+        limits.configure(getattr(args, "limits", None) or ())
+        with terminate_as_exception():
+            return int(args._main(args) or 0)
     except CodesignError as exc:
         print(f"codesign: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # `codesign … | head`: the reader left, nothing to report
         sys.stderr.close()
         return 0
+    except Terminated:
+        print("codesign: terminated (SIGTERM); nothing is left running", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("codesign: interrupted", file=sys.stderr)
         return 130

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from codesign.controllability import controllability_rank
 from codesign.errors import ConfigError
 
 __all__ = [
@@ -29,6 +30,8 @@ __all__ = [
 
 def as_matrix(value: Any, name: str, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
     """A finite 2-D float array from ``value`` (nested lists, scalar, ndarray), or ConfigError."""
+    if not _numeric(value):  # True or "0.8" would pass np.array(..., dtype=float)
+        raise ConfigError(name, f"expected a numeric matrix, got {value!r}")
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError):
@@ -48,6 +51,14 @@ def as_matrix(value: Any, name: str, shape: tuple[int | None, int | None] | None
     if not np.all(np.isfinite(arr)):
         raise ConfigError(name, "expected finite entries (found NaN or Inf)")
     return arr
+
+
+def _numeric(value: Any) -> bool:
+    if isinstance(value, list | tuple):
+        return all(_numeric(v) for v in value)
+    if isinstance(value, np.ndarray):
+        return value.dtype.kind in "iuf"
+    return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool | np.bool_)
 
 
 def _fmt_shape(shape: tuple[int | None, int | None]) -> str:
@@ -181,8 +192,7 @@ class Plant:
                 f"{prefix}.B",
                 f"expected full column rank (rank {np.linalg.matrix_rank(B)} < {nu} columns)",
             )
-        ctrb = np.hstack([np.linalg.matrix_power(A, i) @ B for i in range(nx)])
-        rank = np.linalg.matrix_rank(ctrb, tol=1e-9 * max(1.0, np.abs(ctrb).max()))
+        rank = controllability_rank(A, B)  # scale-invariant (codesign.controllability)
         if rank < nx:
             raise ConfigError(
                 f"{prefix}.A, {prefix}.B",

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from codesign import limits
 from codesign.errors import ConfigError
 from codesign.metrics import MetricsConfig
 from codesign.params import parse_params
@@ -47,7 +48,7 @@ __all__ = [
 
 STUDIES_DIR = Path(__file__).resolve().parent.parent / "studies"
 
-MAX_STEPS = 10_000_000  # a run keeps its whole trajectory in memory
+MAX_SEED = 2**63 - 1  # numpy seeds and SQLite integers
 
 TOP_LEVEL = {
     "name", "description", "steps", "seed", "x0", "delta", "controllers", "output",
@@ -179,7 +180,7 @@ def _int(data: Mapping[str, Any], key: str, default: int, minimum: int, maximum:
     if not isinstance(v, int) or isinstance(v, bool) or v < minimum:
         raise ConfigError(key, f"expected an integer >= {minimum}, got {v!r}")
     if maximum is not None and v > maximum:
-        raise ConfigError(key, f"expected an integer <= {maximum:,} (trajectories are kept in memory), got {v!r}")
+        raise ConfigError(key, f"expected an integer <= {maximum}, got {v!r}")
     return v
 
 
@@ -200,13 +201,16 @@ def build_study(data: Mapping[str, Any], warn: bool = True) -> Study:
     dist = data.get("disturbance", [])
     if not isinstance(dist, list):
         raise ConfigError("disturbance", "expected an array of tables [[disturbance]]")
+    if isinstance(plant_t.get("A"), list):  # bounded before numpy reads it
+        limits.check("states", len(plant_t["A"]), "plant.A")
     plant = Plant.from_data(
         plant_t.get("A"), plant_t.get("B"), plant_t.get("D"), plant_t.get("E"),
         delta=data.get("delta", 0.0), disturbance=dist, warn=warn,
     )
     x0 = as_matrix(data.get("x0", [0.0] * plant.nx), "x0", (plant.nx, 1)).ravel()
-    steps = _int(data, "steps", 200, 1, MAX_STEPS)
-    seed = _int(data, "seed", 0, 0)
+    steps = _int(data, "steps", 200, 1)
+    limits.check("steps", steps, "steps")
+    seed = _int(data, "seed", 0, 0, MAX_SEED)
     ctrl = data.get("controllers", ["robust"])
     if isinstance(ctrl, str):
         ctrl = [c for c in ctrl.split(",") if c]
@@ -221,6 +225,9 @@ def build_study(data: Mapping[str, Any], warn: bool = True) -> Study:
             raise ConfigError(name, "expected a table of controller parameters")
         parse_params(CONTROLLERS[name].config, table, prefix=name)  # fail early, before any run
         params[name] = dict(table)
+    if isinstance(window := params.get("imsmc", {}).get("N"), int):
+        limits.check("imsmc.N", window, "imsmc.N")
+    limits.check("samples", steps * len(ctrl), "steps × controllers")
     metrics = parse_params(MetricsConfig, data.get("metrics"), prefix="metrics")
     output = None
     if "output" in data:

@@ -15,6 +15,9 @@ def add_study_arguments(p: argparse.ArgumentParser, study_required: bool = True)
                    help="built-in study name or a TOML file")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a study field by dotted path (repeatable), e.g. robust.mu0=0.2")
+    p.add_argument("--limit", dest="limits", action="append", default=[], metavar="NAME=N",
+                   help="raise a size limit (repeatable): steps, states, imsmc.N, runs, phi0, samples "
+                   "(docs/reliability.md)")
 
 
 def controller_list(text: str | None) -> list[str] | None:

@@ -142,7 +142,25 @@ def merge_options(plugin: SolverPlugin, options: Mapping[str, Any] | None) -> di
                 f"imsmc.solver_options.{key}: unknown option for solver {plugin.name!r} "
                 f"(known: {', '.join(sorted(plugin.defaults))})"
             )
+        if key in plugin.defaults and (expected := _option_problem(key, plugin.defaults[key], options[key])):
+            raise SolverError(f"imsmc.solver_options.{key}: {expected}, got {options[key]!r}")
     return {**plugin.defaults, **options}
+
+
+def _option_problem(key: str, default: Any, value: Any) -> str | None:
+    """What an option's value should be, judged by its default's type (None when fine)."""
+    if isinstance(default, bool):
+        return None if isinstance(value, bool) else "expected true or false"
+    if isinstance(default, int):
+        least = 1 if key.endswith("max_iter") else 0
+        ok = isinstance(value, int) and not isinstance(value, bool) and value >= least
+        return None if ok else f"expected an integer >= {least}"
+    if isinstance(default, float):
+        ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value) and value >= 0
+        return None if ok else "expected a finite number >= 0"
+    if isinstance(default, str):
+        return None if isinstance(value, str) else "expected a string"
+    return None
 
 
 def needs_of(sub: SubProblem) -> list[str]:

@@ -49,6 +49,16 @@ class SweepSummary:
         return out
 
 
+ROW_BYTES = 4096  # a stored run without its trajectory, indexes and WAL included, generously
+
+
+def _trajectory_bytes(base: Mapping[str, Any]) -> int:
+    """A kept trajectory's size before compression: steps × (x, u, s) float64 values."""
+    plant = base.get("plant", {})
+    nx, nu = len(plant.get("A", [0])), len((plant.get("B") or [[0]])[0])
+    return 8 * (int(base.get("steps", 200)) + 1) * (nx + 2 * nu)
+
+
 def auto_chunk_size(pending: int, workers: int) -> int:
     """Runs per task: about 8 tasks per worker, at most 16 runs (a SIGKILL loses at most the
     in-flight chunks, and the progress bar moves)."""
@@ -107,13 +117,17 @@ def run_sweep(
     progress: bool = False,
     workers: int = 1,
     provenance: Mapping[str, Any] | None = None,
+    expanded: tuple[dict[str, Any], list[dict[str, Any]]] | None = None,
 ) -> SweepSummary:
     """Run ``spec`` into the store at ``store_path``, resuming: configs whose hash is stored
-    are skipped (``failed`` ones rerun with ``retry_failed``)."""
+    are skipped (``failed`` ones rerun with ``retry_failed``). ``expanded`` is
+    ``expand(spec)`` when the caller already has it. The store's file system must have room
+    for an estimate of the rows (:data:`ROW_BYTES` each, plus the trajectories kept)."""
+    from codesign.paths import check_free
     from codesign.results import provenance as make_provenance
 
     check_engine(engine)
-    base, configs = expand(spec)  # validates before the store is touched
+    base, configs = expanded or expand(spec)  # validates before the store is touched
     items = list({config_hash(c): c for c in configs}.items())  # a repeated axis value runs once
     sweep_id = spec.sweep_id(base)
     t0 = time.perf_counter()
@@ -130,6 +144,8 @@ def run_sweep(
         pending = [
             (h, c) for h, c in items if h not in stored or (retry_failed and stored[h] == "failed")
         ]
+        per_run = ROW_BYTES + (_trajectory_bytes(base) if keep_trajectory else 0)
+        check_free(store.path, len(pending) * per_run, "--store")
         executed = run_items(
             store,
             sweep_id,

@@ -319,7 +319,7 @@ class DaskExecutor:
 
     name = "dask"
 
-    def __init__(self, client: Any) -> None:
+    def __init__(self, client: Any, timeout: float = 10.0) -> None:
         try:
             import distributed
         except ImportError:
@@ -329,10 +329,10 @@ class DaskExecutor:
         self._distributed = distributed
         if isinstance(client, str):
             try:
-                client = distributed.Client(client, timeout="20s")
-            except OSError as exc:
+                client = distributed.Client(client, timeout=f"{timeout}s")
+            except Exception as exc:  # OSError, TimeoutError, ValueError: any failure is one line
                 raise CodesignError(
-                    f"--dask {client}: cannot reach the scheduler ({exc})"
+                    f"--dask {client}: cannot reach the scheduler within {timeout:g} s ({_error_line(exc)})"
                 ) from None
             self._owned = True
         else:

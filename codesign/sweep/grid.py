@@ -56,6 +56,7 @@ __all__ = [
     "expand",
     "run_table",
     "delta_value",
+    "sweep_size",
 ]
 
 
@@ -233,6 +234,38 @@ def _controller_of(key: str, names: Sequence[str]) -> str | None:
     return head if head in names else None
 
 
+def sweep_size(spec: SweepSpec, names: Sequence[str], controllers: Sequence[str]) -> int:
+    """The number of run configs :func:`expand` would build (repeats counted).
+
+    Parameters
+    ----------
+    spec : SweepSpec
+        The sweep.
+    names : sequence of str
+        The controllers swept.
+    controllers : sequence of str
+        Every registered controller (an axis starting with one multiplies its runs only).
+
+    Returns
+    -------
+    int
+        Controllers × their ``--vary`` combinations × Δ × x(0) × disturbance scales.
+    """
+    n_delta = (spec.delta_grid[2] if spec.delta_grid else 0) + spec.delta_samples or 1
+    per_run = n_delta * (spec.x0_samples or 1) * len(spec.disturbance_scales)
+    total = 0
+    for name in names:
+        combos = math.prod(len(v) for k, v in spec.vary if _controller_of(k, controllers) in (None, name))
+        total += combos * per_run
+    return total
+
+
+def _check_size(spec: SweepSpec, names: Sequence[str], controllers: Sequence[str]) -> None:
+    from codesign import limits
+
+    limits.check("runs", sweep_size(spec, names, controllers), "sweep")
+
+
 def expand(spec: SweepSpec) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """``(base, configs)``: the base table and every run config of the sweep, in a fixed
     order (controller, vary axes, Δ, x(0), disturbance scale). Each distinct controller ×
@@ -251,6 +284,7 @@ def expand(spec: SweepSpec) -> tuple[dict[str, Any], list[dict[str, Any]]]:
         names = [c for c in names.split(",") if c]
     for name in names:
         controller_spec(name)
+    _check_size(spec, names, list(CONTROLLERS))  # before any list of that size is built
     base = base_table(spec)
     base_hash = config_hash(base)
     study = build_study({**base, "controllers": names[:1]}, warn=False)
