@@ -34,6 +34,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from codesign.errors import CodesignError
+from codesign.sweep import lifeline
 from codesign.sweep.store import utc_now
 
 __all__ = [
@@ -251,6 +252,9 @@ class ProcessExecutor:
         self._ctx = multiprocessing.get_context(
             "forkserver" if "forkserver" in methods else "spawn"
         )
+        if "forkserver" in methods:  # the forkserver dies with this process (.lifeline)
+            os.environ.setdefault(lifeline.ENV, str(os.getpid()))
+            self._ctx.set_forkserver_preload(["codesign.sweep.lifeline"])
 
     def run(
         self,
@@ -267,7 +271,9 @@ class ProcessExecutor:
         try:
             while queue or suspects or running:
                 if pool is None:
-                    pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=self._ctx)
+                    pool = ProcessPoolExecutor(
+                        max_workers=self.jobs, mp_context=self._ctx, initializer=lifeline.watch_parent
+                    )
                 if suspects:
                     if not running:
                         item = suspects.popleft()
@@ -303,6 +309,11 @@ class ProcessExecutor:
                     running.clear()
                     pool.shutdown(wait=False, cancel_futures=True)
                     pool = None
+        except BaseException:  # SIGTERM, Ctrl-C, an error: stop the workers now, not after their chunks
+            if pool is not None:
+                for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                    proc.terminate()
+            raise
         finally:
             if pool is not None:
                 pool.shutdown(wait=False, cancel_futures=True)
