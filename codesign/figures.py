@@ -74,7 +74,7 @@ def plot_panels(
     handles, labels = axes.flat[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=len(labels), frameon=False, bbox_to_anchor=(0.5, 0.0))
     if title:
-        fig.suptitle(title)
+        fig.suptitle(title, parse_math=False)  # a description is text, not mathtext
     fig.tight_layout(rect=(0, 0.06, 1, 0.97 if title else 1))
     for p in [path] if isinstance(path, str | Path) else path:
         fig.savefig(p, dpi=150, metadata={"CreationDate": None} if str(p).endswith(".pdf") else {"Software": None})

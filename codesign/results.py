@@ -28,12 +28,13 @@ import numpy as np
 import tomli_w
 
 from codesign.errors import CodesignError
-from codesign.paths import check_target, new_run_id, owned_output, write_marker
+from codesign.paths import check_free, check_target, new_run_id, owned_output, write_marker
 from codesign.runner import ControllerRun
 
 __all__ = [
     "atomic_dir",
     "check_out",
+    "run_bytes",
     "trajectory_csv",
     "write_run",
     "provenance",
@@ -131,19 +132,41 @@ def write_json(path: Path, data: Any) -> None:
 def write_text_atomic(path: Path, text: str) -> None:
     """Write a file by temp-file-and-rename so a reader never sees half of it."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = None
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
             fh.write(text)
         os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
+    except BaseException as exc:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        if isinstance(exc, OSError):  # a full disk after the work: one line, the old file kept
+            raise CodesignError(f"{path}: cannot be written ({exc.strerror or exc}); left as it was") from None
         raise
 
 
-def check_out(target: Path, force: bool = False) -> None:
+def run_bytes(study: Any) -> int:
+    """An upper estimate of what ``codesign run`` writes for ``study``: each trajectory's CSV
+    (about 25 bytes per value, 8 extra columns allowed) plus 2 MB for the figure and JSON.
+
+    Parameters
+    ----------
+    study : codesign.study.Study
+        The built study.
+
+    Returns
+    -------
+    int
+        Bytes.
+    """
+    nx, nu = study.plant.nx, study.plant.nu
+    return len(study.controllers) * (study.steps + 1) * (nx + 2 * nu + 8) * 25 + 2_000_000
+
+
+def check_out(target: Path, force: bool = False, need: int = 0) -> None:
     """Refuse an output folder :func:`atomic_dir` would refuse, before any work is done
     (a long run must not end in "cannot be written").
 
@@ -153,6 +176,8 @@ def check_out(target: Path, force: bool = False) -> None:
         The ``--out`` folder.
     force : bool
         Replace a folder that is not a codesign output (or holds files it did not write).
+    need : int
+        Bytes the run will write (refused when the file system has less free).
     """
     target = check_target(target, "--out", folder=True)
     if target.is_dir() and any(target.iterdir()) and not force:
@@ -175,6 +200,7 @@ def check_out(target: Path, force: bool = False) -> None:
         raise CodesignError(
             f"--out {target}: cannot be written (cannot create a folder in {parent}: {exc.strerror})"
         ) from None
+    check_free(target, need, "--out")
 
 
 @contextlib.contextmanager

@@ -44,6 +44,7 @@ __all__ = [
     "parse_override",
     "apply_overrides",
     "build_study",
+    "refuse_option",
 ]
 
 STUDIES_DIR = Path(__file__).resolve().parent.parent / "studies"
@@ -184,6 +185,29 @@ def _int(data: Mapping[str, Any], key: str, default: int, minimum: int, maximum:
     return v
 
 
+def refuse_option(flag: str, value: object, why: str) -> None:
+    """Refuse an option that would have no effect rather than ignore it.
+
+    Parameters
+    ----------
+    flag : str
+        The option, e.g. ``"--controllers"``.
+    value : object
+        Its value; ``None`` (not given) is fine.
+    why : str
+        Why it has no effect here.
+    """
+    if value is not None:
+        raise ConfigError(flag, f"not accepted here ({why})")
+
+
+def _text(data: Mapping[str, Any], key: str) -> str:
+    v = data.get(key, "")
+    if not isinstance(v, str) or "\0" in v or len(v) > 10_000:
+        raise ConfigError(key, f"expected a line of text (a string of at most 10,000 characters), got {v!r:.60}")
+    return v
+
+
 def build_study(data: Mapping[str, Any], warn: bool = True) -> Study:
     """Validate a raw study table into a :class:`Study`; every error names its field."""
     from codesign.controllers.base import CONTROLLERS, _load_builtin, controller_spec
@@ -237,7 +261,7 @@ def build_study(data: Mapping[str, Any], warn: bool = True) -> Study:
         raise ConfigError("divergence", f"expected a number > 0, got {div!r}")
     return Study(
         name=check_name(data.get("name", "study")),
-        description=str(data.get("description", "")),
+        description=_text(data, "description"),
         plant=plant,
         x0=x0,
         steps=steps,

@@ -33,6 +33,8 @@ FILES: dict[str, bytes] = {
     ),
     "a-file": b"x\n",
     "notes/readme.txt": b"someone else's folder\n",
+    "cycle-a.toml": b'base = "cycle-b.toml"\n',
+    "cycle-b.toml": b'base = "cycle-a.toml"\n',
 }
 
 
@@ -65,7 +67,11 @@ TYPES = "wrong value types"
 RANGES = "values out of range (steps, N, Ω, μ0, ξT, …)"
 TOML = "malformed TOML and study files"
 OUTPUT = "output directory"
+NAMES = "names are data, output targets"
+LIMITS = "sizes beyond their limits (raise with --limit NAME=N)"
 SWEEP = "sweep store and axes"
+DASK = "Dask scheduler address"
+NAME_RULE = "expected 1-64 letters, digits, '.', '_' or '-', starting with a letter or digit (a name, not a path)"
 
 CATALOGUE: tuple[BadInput, ...] = (
     # --- wrong shapes
@@ -171,8 +177,6 @@ CATALOGUE: tuple[BadInput, ...] = (
         "example1-case1", "--controllers", "robust", "--set", "robust.lmi_solver=GUROBI",
         message="robust.lmi_solver: expected one of 'SCS', 'CLARABEL', got 'GUROBI'", category=UNKNOWN,
     ),
-    _set("steps=1000000000",
-         "steps: expected an integer <= 10,000,000 (trajectories are kept in memory), got 1000000000", RANGES),
     _set("bogus=1", "--set bogus: unknown key 'bogus'", UNKNOWN),
     _set("robust.nope=1", "robust.nope: unknown parameter (known: …)", UNKNOWN),
     _set("metrics.nope=1", "metrics.nope: unknown parameter (known: tol, Omega)", UNKNOWN),
@@ -242,7 +246,52 @@ CATALOGUE: tuple[BadInput, ...] = (
         "disturbance[0].start: expected a non-negative integer step, got -1",
         RANGES,
     ),
+    _set("delta=true", "delta: expected a numeric matrix, got True", TYPES),
+    _set('delta="0.8"', "delta: expected a numeric matrix, got '0.8'", TYPES),
+    _set("plant.A=[[true, 0, 0], [0, 1, 0], [0, 0, 1]]",
+         "plant.A: expected a numeric matrix, got [[True, 0, 0], [0, 1, 0], [0, 0, 1]]", TYPES),
+    _set("description=3", "description: expected a line of text (a string of at most 10,000 characters), got 3",
+         TYPES),
+    _set("imsmc.solver_options.max_iter=abc", "imsmc.solver_options.max_iter: expected an integer >= 1, got 'abc'",
+         TYPES),
+    _set("imsmc.solver_options.gtol=true", "imsmc.solver_options.gtol: expected a finite number >= 0, got True",
+         TYPES),
+    _set("imsmc.solver_options.max_iter=-5", "imsmc.solver_options.max_iter: expected an integer >= 1, got -5",
+         RANGES),
+    # --- sizes beyond their limits
+    _set("steps=1000000000",
+         "steps: expected at most 10,000,000 (steps of one run, its trajectory is kept in memory; "
+         "raise with --limit steps=N), got 1,000,000,000", LIMITS),
+    _set("imsmc.N=3000", "imsmc.N: expected at most 500 (IMSMC data window, each step solves a problem of size N; "
+         "raise with --limit imsmc.N=N), got 3,000", LIMITS),
+    _run("example1-case1", "--limit", "states=2",
+         message="plant.A: expected at most 2 (states of a plant, the size of plant.A; raise with --limit states=N), "
+         "got 3", category=LIMITS),
+    _run("example1-case1", "--limit", "bogus=1",
+         message="--limit: expected NAME=VALUE with NAME one of steps, states, imsmc.N, runs, phi0, samples, "
+         "got 'bogus=1'", category=LIMITS),
+    BadInput(LIMITS, ("sweep", "example1-case1", "--store", "{tmp}/s.db", "--delta", "0:1:1000000000"),
+             "sweep: expected at most 100,000 (runs of one sweep; raise with --limit runs=N), got 3,000,000,000"),
+    BadInput(LIMITS, ("mfac-phi0", "--phi0", "1:2:100000000", "--out", "{tmp}/out"),
+             "--phi0: expected at most 1,000 (φ̂(0) values of one `codesign mfac-phi0`; raise with --limit phi0=N), "
+             "got 100,000,000"),
+    # --- names are data, output targets
+    _set("name=/some/where/photo", f"name: {NAME_RULE}, got '/some/where/photo'", NAMES),
+    _set("name=../escape", f"name: {NAME_RULE}, got '../escape'", NAMES),
+    _set('name=""', f"name: {NAME_RULE}, got ''", NAMES),
+    _set("name=a..b", f"name: {NAME_RULE}, got 'a..b'", NAMES),
+    BadInput(NAMES, ("run", "example1-case1", "--out", "{tmp}/" + "x" * 300),
+             "--out {tmp}/" + "x" * 300 + ": file name too long (300 > 255 bytes)"),
+    BadInput(NAMES, ("bench", "--quick", "--json", "{tmp}/notes"), "--json {tmp}/notes: is a folder, expected a file",
+             ("notes/readme.txt",)),
+    BadInput(NAMES, ("bench", "--quick", "--json", "{tmp}/no-such-folder/b.json"),
+             "--json {tmp}/no-such-folder/b.json: folder {tmp}/no-such-folder does not exist"),
+    _run("formulations-compare", "--controllers", "robust",
+         message="--controllers: not accepted here (a [compare] study runs its own grid of formulations)",
+         category=NAMES),
     # --- malformed TOML and study files
+    BadInput(TOML, ("run", "{tmp}/cycle-a.toml"), "base: expected no cycle of base studies, got cycle-a -> cycle-b -> "
+             "cycle-a", ("cycle-a.toml", "cycle-b.toml")),
     BadInput(
         TOML,
         ("run", "{tmp}/malformed.toml"),
@@ -311,6 +360,37 @@ CATALOGUE: tuple[BadInput, ...] = (
         "--jobs/--chunk-size: expected a number >= 0",
     ),
     BadInput(SWEEP, ("sweep-report", "{tmp}/missing.db"), "store {tmp}/missing.db: no such file"),
+    BadInput(SWEEP, ("sweep", "example1-case1", "--store", ""),
+             "--store '': expected a file path (an in-memory or URI store keeps nothing)"),
+    BadInput(SWEEP, ("sweep", "example1-case1", "--store", ":memory:"),
+             "--store ':memory:': expected a file path (an in-memory or URI store keeps nothing)"),
+    BadInput(SWEEP, ("sweep", "example1-case1", "--store", "{tmp}", "--jobs", "1"),
+             "--store {tmp}: is a folder, expected a file"),
+    BadInput(SWEEP, ("sweep", "example1-case1", "--store", "{tmp}/s.db", "--seed", "-1"),
+             "--seed: expected an integer in [0, 2**63 - 1], got -1"),
+    BadInput(SWEEP, ("sweep", "example1-case1", "--store", "{tmp}/s.db", "--seed", str(2**70)),
+             f"--seed: expected an integer in [0, 2**63 - 1], got {2**70}"),
+    BadInput(SWEEP, ("sweep", "example1-case1", "--store", "{tmp}/s.db", "--x0-scale", "inf"),
+             "--x0-scale: expected a finite number > 0, got inf"),
+    BadInput(SWEEP, ("sweep", "example1-case1", "--store", "{tmp}/s.db", "--vary", "base=example1-case2"),
+             "--vary base: the base study can only be named in a study file"),
+    BadInput(SWEEP, ("sweep", "example1-case1", "--store", "{tmp}/s.db", "--vary", "controllers=imsmc"),
+             "--vary controllers: each run has its own controller; use --controllers"),
+    BadInput(SWEEP, ("sweep", "example1-case1", "--store", "{tmp}/s.db", "--controllers", "imsmc", "--vary",
+                     "imsmc.solver_options.max_iter=abc"),
+             "imsmc.solver_options.max_iter: expected an integer >= 1, got 'abc'"),
+    BadInput(DASK, ("sweep", "example1-case1", "--store", "{tmp}/s.db", "--dask", "foo"),
+             "--dask foo: expected SCHEME://HOST:PORT with SCHEME one of tcp, tls, inproc, ucx, ws, wss and PORT "
+             "1-65535"),
+    BadInput(DASK, ("sweep", "example1-case1", "--store", "{tmp}/s.db", "--dask", "tcp://localhost:abc"),
+             "--dask tcp://localhost:abc: expected SCHEME://HOST:PORT with SCHEME one of tcp, tls, inproc, ucx, ws, "
+             "wss and PORT 1-65535"),
+    BadInput(DASK, ("sweep", "example1-case1", "--store", "{tmp}/s.db", "--dask", "tcp://localhost:70000"),
+             "--dask tcp://localhost:70000: expected SCHEME://HOST:PORT with SCHEME one of tcp, tls, inproc, ucx, ws, "
+             "wss and PORT 1-65535"),
+    BadInput(DASK, ("sweep", "example1-case1", "--store", "{tmp}/s.db", "--dask", "tcp://127.0.0.1:1",
+                    "--dask-timeout", "0"),
+             "--dask-timeout: expected a number of seconds > 0, got 0.0"),
 )
 
 

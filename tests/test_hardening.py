@@ -208,3 +208,94 @@ def test_a_signal_to_the_sweep_leaves_no_worker_and_resume_is_exact(sig: str, tm
     assert f"100 configs, {killed_at} already stored, {100 - killed_at} run" in done.stderr
     rows = _stored(db)
     assert len(rows) == len({h for h, _ in rows}) == 100
+
+
+# --- Dask: parsed, probed, timed out ---------------------------------------------------------
+
+
+class _Server:
+    """A loopback TCP server that accepts and then either says nothing or answers like HTTP."""
+
+    def __init__(self, reply: bytes | None) -> None:
+        import socket
+        import threading
+
+        self.sock = socket.create_server(("127.0.0.1", 0))
+        self.port = self.sock.getsockname()[1]
+        self.reply, self.conns = reply, []
+        threading.Thread(target=self._serve, daemon=True).start()
+
+    def _serve(self) -> None:
+        while True:
+            try:
+                conn, _ = self.sock.accept()
+            except OSError:
+                return
+            self.conns.append(conn)
+            if self.reply is not None:
+                conn.sendall(self.reply)
+
+    def close(self) -> None:
+        for c in self.conns:
+            c.close()
+        self.sock.close()
+
+
+@pytest.mark.parametrize(
+    ("reply", "needle"),
+    [(None, "no Dask handshake within 1 s"),
+     (b"HTTP/1.0 400 Bad Request\r\nContent-Length: 0\r\n\r\n", "does not speak Dask's protocol"),
+     (b"SSH-2.0-OpenSSH_9.6\r\n", "does not speak Dask's protocol")],
+    ids=["silent", "http", "banner"],
+)
+def test_a_socket_that_is_not_a_scheduler_is_one_line_within_the_timeout(
+    reply: bytes | None, needle: str, tmp_path: Path, capsys  # noqa: ANN001
+) -> None:
+    import time
+
+    server = _Server(reply)
+    try:
+        t0 = time.monotonic()
+        code = main([*SWEEP, "--store", str(tmp_path / "s.db"), "--dask", f"tcp://127.0.0.1:{server.port}",
+                     "--dask-timeout", "1"])
+        elapsed = time.monotonic() - t0
+    finally:
+        server.close()
+    assert code == 2 and elapsed < 8, elapsed
+    _one_line(capsys, needle)
+    assert not (tmp_path / "s.db").exists()
+
+
+def test_an_http_server_is_refused_within_the_timeout(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    import http.server
+    import threading
+
+    httpd = http.server.HTTPServer(("127.0.0.1", 0), http.server.SimpleHTTPRequestHandler)
+    threading.Thread(target=httpd.serve_forever, daemon=True).start()
+    try:
+        code = main([*SWEEP, "--store", str(tmp_path / "s.db"), "--dask",
+                     f"tcp://127.0.0.1:{httpd.server_address[1]}", "--dask-timeout", "1"])
+    finally:
+        httpd.shutdown()
+        httpd.server_close()
+    assert code == 2
+    _one_line(capsys, "no Dask handshake within 1 s")
+
+
+def test_with_an_unknown_study_the_study_error_comes_first_and_fast(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    import time
+
+    t0 = time.monotonic()
+    assert main(["sweep", "example9", "--store", str(tmp_path / "s.db"), "--dask", "tcp://192.0.2.1:8786"]) == 2
+    assert time.monotonic() - t0 < 5
+    _one_line(capsys, "study: unknown study 'example9'")
+
+
+def test_a_closed_port_is_one_line(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    import socket
+
+    s = socket.create_server(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    assert main([*SWEEP, "--store", str(tmp_path / "s.db"), "--dask", f"tcp://127.0.0.1:{port}"]) == 2
+    _one_line(capsys, "cannot reach the scheduler")

@@ -24,10 +24,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     from codesign.bench import format_table, run_bench
     from codesign.errors import ConfigError
+    from codesign.paths import check_target
     from codesign.results import write_json
 
     if args.iters < 1:
         raise ConfigError("--iters", f"expected an integer >= 1, got {args.iters}")
+    if args.json is not None:
+        check_target(args.json, "--json", folder=False)  # before the benchmark, not after it
     progress("benchmarking (quick)…" if args.quick else "benchmarking…")
     report = run_bench(quick=args.quick, iters=args.iters)
     print(format_table(report))

@@ -242,6 +242,7 @@ def run_compare(data: Mapping[str, Any], overrides: Sequence[str], out: Path | N
     """``codesign run`` for a study with a ``[compare]`` table."""
     import tomli_w
 
+    from codesign.paths import check_name
     from codesign.results import atomic_dir, provenance, write_json, write_text_atomic
 
     data = copy.deepcopy(dict(data))
@@ -256,7 +257,7 @@ def run_compare(data: Mapping[str, Any], overrides: Sequence[str], out: Path | N
         else:
             case_sets.append(text)
     rows, refused = compare_rows(data["compare"], case_sets)
-    name = str(data.get("name", "compare"))
+    name = check_name(data.get("name", "compare"))
     target = out or Path("runs") / name
     timing_rows = [{k: r.get(k) for k in ("case", "formulation", "solver", "init", "median_solve_us")} for r in rows]
     with atomic_dir(target, force=force) as tmp:

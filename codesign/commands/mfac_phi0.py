@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from codesign.commands.common import add_study_arguments, progress
+from codesign import limits
 from codesign.errors import ConfigError
 
 NAME = "mfac-phi0"
@@ -46,10 +47,13 @@ def parse_range(text: str) -> list[float]:
         if ":" in text:
             start, stop, count = text.split(":")
             n = int(count)
+            limits.check("phi0", n, "--phi0")  # before numpy allocates n values
             if n < 1:
                 raise ValueError
             return [float(v) for v in np.linspace(float(start), float(stop), n)]
         return [float(v) for v in text.split(",") if v.strip()]
+    except ConfigError:
+        raise
     except ValueError:
         raise ConfigError(
             "--phi0", f"expected START:STOP:COUNT or a comma list of numbers, got {text!r}"

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from codesign.commands.common import add_study_arguments, controller_list, progress
-from codesign.study import apply_overrides, build_study, load_study_dict
+from codesign.study import apply_overrides, build_study, load_study_dict, refuse_option
 
 NAME = "run"
 HELP = "run a study (built-in name or TOML) and write CSVs, metrics.json, study.toml and a figure"
@@ -22,13 +22,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from codesign.figures import plot_panels
-    from codesign.results import atomic_dir, check_out, write_run
+    from codesign.results import atomic_dir, check_out, run_bytes, write_run
     from codesign.runner import run_study
 
     raw = load_study_dict(args.study)
     if "compare" in raw:  # a grid study (codesign.commands.compare), e.g. formulations-compare
         from codesign.commands.compare import run_compare
 
+        refuse_option("--controllers", args.controllers, "a [compare] study runs its own grid of formulations")
         return run_compare(raw, args.overrides, args.out, args.force, args.no_plot)
     data = apply_overrides(raw, args.overrides)
     names = controller_list(args.controllers)
@@ -36,7 +37,7 @@ def main(args: argparse.Namespace) -> int:
         data["controllers"] = names
     study = build_study(data)
     out = args.out or Path("runs") / study.name
-    check_out(out, force=args.force)  # before the runs: a long run must not end in "cannot be written"
+    check_out(out, force=args.force, need=run_bytes(study))  # before the runs, and room for the files
     runs = run_study(study, progress=lambda n: progress(f"[{study.name}] running {n} …"))
     with atomic_dir(out, force=args.force) as tmp:
         write_run(tmp, study.raw, runs, output=study.output, seed=study.seed)

@@ -195,7 +195,7 @@ def run_chunk(
                 "started": started,
                 "finished": finished,
                 "worker": _worker(),
-                "engine": engine,
+                "engine": o.get("engine") or engine,  # run_batch hands some configs to the python engine
                 "trajectory": None,
             }
         )

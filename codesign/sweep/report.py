@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import os
+import sqlite3
 from collections import defaultdict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -26,6 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from codesign.errors import CodesignError
+from codesign.paths import check_target
 from codesign.results import write_text_atomic
 from codesign.sweep.store import open_readonly
 
@@ -67,6 +70,9 @@ def load_runs(store: Path | str, sweep_id: str | None = None) -> list[dict[str, 
     (of one sweep when ``sweep_id`` is given, else of the whole store)."""
     conn = open_readonly(store)
     try:
+        known = [r[0] for r in conn.execute("SELECT sweep_id FROM sweeps ORDER BY created, sweep_id")]
+        if sweep_id is not None and sweep_id not in known:
+            raise CodesignError(f"--sweep {sweep_id}: unknown sweep (known: {', '.join(known) or 'none'})")
         sql = (
             "SELECT r.controller, r.params, r.disturbance_scale, r.delta_value, r.status, "
             "r.settling_step "
@@ -77,6 +83,8 @@ def load_runs(store: Path | str, sweep_id: str | None = None) -> list[dict[str, 
             sql += " JOIN sweep_members m ON m.config_hash = r.config_hash WHERE m.sweep_id = ?"
             args = (sweep_id,)
         rows = conn.execute(sql, args).fetchall()
+    except sqlite3.DatabaseError as exc:
+        raise CodesignError(f"store {store}: a corrupted SQLite file ({exc})") from None
     finally:
         conn.close()
     return [
@@ -282,12 +290,16 @@ def write_report(
 ) -> tuple[list[Cell], list[Path]]:
     """Write ``robustness.csv``, ``robustness.md`` and (``plot``) ``robustness.png`` in ``out``."""
     store, out = Path(store), Path(out)
+    check_target(out, "--out", folder=True)
     runs = load_runs(store, sweep_id)
+    if not runs:
+        raise CodesignError(f"store {store}: no runs{'' if sweep_id is None else ' in sweep ' + sweep_id} to report "
+                            "(nothing written)")
     cells = robustness_table(runs, max_levels=max_levels, bins=bins)
     paths = [out / "robustness.csv", out / "robustness.md"]
-    write_text_atomic(paths[0], table_csv(cells))
-    write_text_atomic(paths[1], table_md(cells, store, len(runs)))
-    if plot:
+    if plot:  # the figure first: it is the step that can fail, and then nothing is written
         paths.append(out / "robustness.png")
         plot_robustness(cells, paths[2], f"Robustness map: {store.name} ({len(runs)} runs)")
+    write_text_atomic(paths[0], table_csv(cells))
+    write_text_atomic(paths[1], table_md(cells, store, len(runs)))
     return cells, paths
