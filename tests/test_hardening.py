@@ -299,3 +299,128 @@ def test_a_closed_port_is_one_line(tmp_path: Path, capsys) -> None:  # noqa: ANN
     s.close()
     assert main([*SWEEP, "--store", str(tmp_path / "s.db"), "--dask", f"tcp://127.0.0.1:{port}"]) == 2
     _one_line(capsys, "cannot reach the scheduler")
+
+
+# --- before any work, and after it ----------------------------------------------------------
+
+
+RUN = ["run", "example1-case1", "--controllers", "robust", "--set", "steps=20", "--no-plot"]
+
+
+def test_a_huge_plant_is_refused_before_numpy_reads_it(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    big = "[" + ", ".join("[" + ", ".join(["0"] * 201) + "]" for _ in range(201)) + "]"
+    assert main([*RUN, "--set", f"plant.A={big}", "--out", str(tmp_path / "out")]) == 2
+    _one_line(capsys, "plant.A: expected at most 200", "--limit states=N")
+    assert not (tmp_path / "out").exists()
+
+
+def test_base_is_relative_to_the_study_file_not_the_working_folder(tmp_path: Path, monkeypatch) -> None:  # noqa: ANN001
+    from codesign.study import load_study_dict
+
+    (tmp_path / "studies").mkdir()
+    (tmp_path / "studies" / "parent.toml").write_text('base = "example1-case1"\nsteps = 7\n')
+    (tmp_path / "studies" / "child.toml").write_text('base = "parent.toml"\n')
+    (tmp_path / "elsewhere").mkdir()
+    (tmp_path / "elsewhere" / "parent.toml").write_text('base = "example1-case1"\nsteps = 99\n')
+    monkeypatch.chdir(tmp_path / "elsewhere")  # a parent.toml here must not be picked
+    assert load_study_dict(tmp_path / "studies" / "child.toml")["steps"] == 7
+
+
+def test_sweep_report_refuses_an_empty_store_and_an_unknown_sweep(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    db = tmp_path / "s.db"
+    SweepStore(db).close()
+    rep = tmp_path / "rep"
+    assert main(["sweep-report", str(db), "--out", str(rep)]) == 2
+    _one_line(capsys, "no runs", "nothing written")
+    assert not rep.exists()
+    assert main([*SWEEP, "--store", str(db)]) == 0
+    capsys.readouterr()
+    assert main(["sweep-report", str(db), "--sweep", "nope", "--out", str(rep)]) == 2
+    line = _one_line(capsys, "--sweep nope: unknown sweep (known: ")
+    assert len(line.split("known: ")[1].rstrip(")")) == 16  # the one sweep id
+    assert not rep.exists()
+
+
+def test_runs_handed_to_the_python_engine_are_labelled_python(tmp_path: Path) -> None:
+    db = tmp_path / "s.db"
+    assert main([*SWEEP, "--store", str(db), "--engine", "compiled"]) == 0
+    conn = sqlite3.connect(db)
+    assert conn.execute("SELECT DISTINCT engine FROM runs").fetchall() == [("python",)]  # robust is not compiled
+    conn.close()
+
+
+def test_controllability_does_not_depend_on_scale() -> None:
+    import numpy as np
+
+    from codesign.controllability import controllability_rank
+    from codesign.plant import Plant
+    from codesign.study import load_study_dict
+
+    p = load_study_dict("example1-case1")["plant"]
+    A, B = np.array(p["A"], float), np.array(p["B"], float)
+    Plant.from_data(A, np.array([[0.0], [0.0], [1e-12]]))  # accepted: a tiny B is still an input
+    Plant.from_data(1e8 * A, B)  # accepted: a fast plant is still controllable
+    # the same answers as the textbook rank test on well-scaled pairs, and refusals stay refusals
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        n = int(rng.integers(2, 7))
+        A0, B0 = rng.standard_normal((n, n)), rng.standard_normal((n, 1))
+        ctrb = np.hstack([np.linalg.matrix_power(A0, i) @ B0 for i in range(n)])
+        assert controllability_rank(A0, B0) == np.linalg.matrix_rank(ctrb) == n
+        for scale_a, scale_b in ((1e-8, 1.0), (1e8, 1e-12), (1.0, 1e12)):
+            assert controllability_rank(scale_a * A0, scale_b * B0) == n
+    assert controllability_rank(1e8 * np.eye(3), np.array([[0.0], [0.0], [1e-12]])) == 1  # truly uncontrollable
+    with pytest.raises(CodesignError, match="controllability rank 1 < 3"):
+        Plant.from_data(0.5 * np.eye(3), B)
+
+
+def test_a_description_is_text_not_mathtext(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    assert main(["run", "example1-case1", "--controllers", "robust", "--set", "steps=10",
+                 "--set", 'description="\\\\alpha$ $"', "--out", str(out)]) == 0
+    assert (out / "example1-case1.png").exists()
+
+
+def test_a_full_disk_while_writing_is_one_line_and_the_old_output_stays(tmp_path: Path, capsys, monkeypatch) -> None:  # noqa: ANN001
+    import codesign.results
+
+    out = tmp_path / "out"
+    assert main([*RUN, "--out", str(out)]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    capsys.readouterr()
+
+    def full(*a, **k):  # noqa: ANN002, ANN003, ANN202
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(codesign.results, "write_run", full)
+    assert main([*RUN, "--set", "robust.mu0=0.2", "--out", str(out)]) == 2
+    _one_line(capsys, "cannot write the results (No space left on device)", "previous output is untouched")
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_free_space_is_checked_before_any_work(tmp_path: Path, capsys, monkeypatch) -> None:  # noqa: ANN001
+    import shutil
+    from collections import namedtuple
+
+    import codesign.runner
+
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(10**9, 10**9 - 1000, 1000))
+    monkeypatch.setattr(codesign.runner, "run_study", lambda *a, **k: pytest.fail("ran before the check"))
+    assert main([*RUN, "--out", str(tmp_path / "out")]) == 2
+    _one_line(capsys, "--out", "needs about", "free on that file system")
+    assert main([*SWEEP, "--store", str(tmp_path / "s.db")]) == 2
+    _one_line(capsys, "--store", "needs about")
+
+
+def test_names_never_write_outside_the_output_folder(tmp_path: Path, monkeypatch) -> None:  # noqa: ANN001
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "photo.png").write_bytes(b"mine")
+    for name in (str(tmp_path / "photo"), "../escape", ""):
+        assert main(["run", "example1-case1", "--controllers", "robust", "--set", "steps=5",
+                     "--set", f"name={name!r}".replace("'", '"')]) == 2
+    assert (tmp_path / "photo.png").read_bytes() == b"mine" and not (tmp_path / "runs").exists()
+    assert main(["run", "example1-case1", "--controllers", "robust", "--set", "steps=5", "--set", 'name="fine"']) == 0
+    assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == ["fine"]
+    assert (tmp_path / "runs" / "fine" / "fine.png").exists()

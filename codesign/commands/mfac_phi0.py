@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from codesign.commands.common import add_study_arguments, progress
 from codesign import limits
+from codesign.commands.common import add_study_arguments, progress
 from codesign.errors import ConfigError
 
 NAME = "mfac-phi0"
