@@ -76,7 +76,12 @@ def test_the_catalogue_covers_the_issue_and_the_doc_is_current() -> None:
     flat = [" ".join(c.argv) for c in CATALOGUE]
     for needed in ("steps=0", "imsmc.N=0", "imsmc.Omega=-1", "robust.mu0=1.5", "imsmc.xiT=0", "steps=abc",
                    "robust.mu0=x", "imsmc.formulation=nope", "imsmc.solver=nope", "malformed.toml",
-                   "infeasible-lmi.toml", "/etc/hostname/sub", "nan", "inf", "controllable", "rank"):
+                   "infeasible-lmi.toml", "/etc/hostname/sub", "nan", "inf", "controllable", "rank",
+                   # issue 16
+                   "name=/some/where/photo", "name=../escape", "0:1:1000000000", "imsmc.N=3000", "1:2:100000000",
+                   "delta=true", 'delta="0.8"', "max_iter=-5", "max_iter=abc", "base=example1-case2",
+                   "controllers=imsmc", "cycle-a.toml", ":memory:", "--seed -1", "x0-scale inf", "--dask foo",
+                   "tcp://localhost:abc", "formulations-compare --controllers"):
         assert any(needed in f or needed in c.message for f, c in zip(flat, CATALOGUE, strict=True)), needed
 
 

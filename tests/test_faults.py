@@ -173,7 +173,8 @@ def test_the_same_studies_twice_give_byte_identical_files(tmp_path: Path) -> Non
         for study in ("example1-case1", "example2"):
             assert main(["run", study, "--set", "steps=60", "--no-plot", "--out", str(tmp_path / d / study)]) == 0
     files = sorted(p.relative_to(tmp_path / "a") for p in (tmp_path / "a").rglob("*")
-                   if p.is_file() and not p.name.endswith(".timing.csv") and p.name != "provenance.json")
+                   if p.is_file() and not p.name.endswith(".timing.csv")
+                   and p.name not in ("provenance.json", ".codesign-run"))  # run ids differ by design
     assert {f.name for f in files} >= {"robust.csv", "imsmc.csv", "adaptive.csv", "mfac.csv", "metrics.json"}
     for f in files:
         assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes(), f
