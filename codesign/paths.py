@@ -15,7 +15,6 @@ folder only when it holds nothing but those files (:func:`owned_output`).
 
 from __future__ import annotations
 
-import errno
 import json
 import os
 import re
@@ -76,7 +75,7 @@ def slug(text: str) -> str:
     str
         ``"my-study"``; ``"study"`` when nothing usable is left.
     """
-    s = re.sub(r"[^A-Za-z0-9._-]+", "-", text).replace("..", "-").lstrip("._-")[:64]
+    s = re.sub(r"[^A-Za-z0-9._-]+", "-", text).replace("..", "-").strip("._-")[:64]
     return s if s and NAME_RE.fullmatch(s) else "study"
 
 
@@ -245,18 +244,3 @@ def owned_output(folder: Path) -> tuple[bool, list[str]]:
     listed = set(marker["files"])  # type: ignore[arg-type]
     return True, [f for f in _files(folder) if f != MARKER and f not in listed]
 
-
-def is_enospc(exc: OSError) -> bool:
-    """Whether ``exc`` says the disk (or quota) is full.
-
-    Parameters
-    ----------
-    exc : OSError
-        The error.
-
-    Returns
-    -------
-    bool
-        ``True`` for ENOSPC and EDQUOT.
-    """
-    return exc.errno in (errno.ENOSPC, errno.EDQUOT)

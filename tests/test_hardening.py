@@ -424,3 +424,11 @@ def test_names_never_write_outside_the_output_folder(tmp_path: Path, monkeypatch
     assert main(["run", "example1-case1", "--controllers", "robust", "--set", "steps=5", "--set", 'name="fine"']) == 0
     assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == ["fine"]
     assert (tmp_path / "runs" / "fine" / "fine.png").exists()
+
+
+def test_a_file_stem_that_is_not_a_name_is_slugged() -> None:
+    from codesign.paths import slug
+
+    assert slug("my study (v2)") == "my-study-v2"
+    assert slug("../../etc/passwd") == "etc-passwd"
+    assert slug("...") == "study"

@@ -253,7 +253,7 @@ class ProcessExecutor:
             "forkserver" if "forkserver" in methods else "spawn"
         )
         if "forkserver" in methods:  # the forkserver dies with this process (.lifeline)
-            os.environ.setdefault(lifeline.ENV, str(os.getpid()))
+            os.environ[lifeline.ENV] = str(os.getpid())  # not inherited from a parent codesign
             self._ctx.set_forkserver_preload(["codesign.sweep.lifeline"])
 
     def run(

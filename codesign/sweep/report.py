@@ -299,7 +299,12 @@ def write_report(
     paths = [out / "robustness.csv", out / "robustness.md"]
     if plot:  # the figure first: it is the step that can fail, and then nothing is written
         paths.append(out / "robustness.png")
-        plot_robustness(cells, paths[2], f"Robustness map: {store.name} ({len(runs)} runs)")
+        try:
+            plot_robustness(cells, paths[2], f"Robustness map: {store.name} ({len(runs)} runs)")
+        except OSError as exc:
+            raise CodesignError(
+                f"--out {out}: cannot write robustness.png ({exc.strerror or exc}); nothing written"
+            ) from None
     write_text_atomic(paths[0], table_csv(cells))
     write_text_atomic(paths[1], table_md(cells, store, len(runs)))
     return cells, paths
