@@ -2,9 +2,10 @@
 
 Runs write atomically: everything goes to a sibling temporary folder that replaces the
 target in one rename, so an interrupted run never leaves a half-written folder. A target
-that exists and is not a codesign output (no ``provenance.json``) is refused unless
-``force``. CSVs and metrics.json are machine-independent: floats to :data:`SIGNIFICANT_DIGITS`
-significant digits with magnitudes below :data:`ZERO_BELOW` written as 0 (:func:`format_float`),
+that exists and is not a codesign output (no marker :data:`codesign.paths.MARKER`, whose run
+id matches the ``provenance.json`` where there is one), or holds files its marker does not
+list, is refused unless ``force``. CSVs and metrics.json are machine-independent: floats to
+10 significant digits, magnitudes below 1e-12 written as 0 (:func:`codesign.tables.format_float`),
 no times; per-step timings (columns ending in ``_us``) go to ``<controller>.timing.csv``,
 which, like ``provenance.json``, is machine-specific and not committed.
 """
@@ -29,12 +30,14 @@ import numpy as np
 import tomli_w
 
 from codesign.errors import CodesignError
+from codesign.paths import check_free, check_target, content_run_id, owned_output, write_marker
 from codesign.runner import ControllerRun
 from codesign.tables import csv_cell, round_floats
 
 __all__ = [
     "atomic_dir",
     "check_out",
+    "run_bytes",
     "trajectory_csv",
     "write_run",
     "provenance",
@@ -44,10 +47,6 @@ __all__ = [
 ]
 
 PACKAGES = ("codesign", "casadi", "numpy", "scipy", "cvxpy", "scs", "clarabel", "matplotlib")
-
-
-#: every folder :func:`atomic_dir` writes holds it, so a committed output is known as ours
-OUTPUT_MARKER = ".codesign-output"
 
 
 def trajectory_csv(run: ControllerRun, output: np.ndarray | None = None) -> tuple[str, str | None]:
@@ -132,45 +131,97 @@ def write_json(path: Path, data: Any) -> None:
 def write_text_atomic(path: Path, text: str) -> None:
     """Write a file by temp-file-and-rename so a reader never sees half of it."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = None
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
             fh.write(text)
         os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
+    except BaseException as exc:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        if isinstance(exc, OSError):  # a full disk after the work: one line, the old file kept
+            raise CodesignError(f"{path}: cannot be written ({exc.strerror or exc}); left as it was") from None
         raise
 
 
-def check_out(target: Path, force: bool = False) -> None:
+def run_bytes(study: Any) -> int:
+    """An upper estimate of what ``codesign run`` writes for ``study``: each trajectory's CSV
+    (about 25 bytes per value, 8 extra columns allowed) plus 2 MB for the figure and JSON.
+
+    Parameters
+    ----------
+    study : codesign.study.Study
+        The built study.
+
+    Returns
+    -------
+    int
+        Bytes.
+    """
+    nx, nu = study.plant.nx, study.plant.nu
+    return len(study.controllers) * (study.steps + 1) * (nx + 2 * nu + 8) * 25 + 2_000_000
+
+
+def check_out(target: Path, force: bool = False, need: int = 0) -> None:
     """Refuse an output folder :func:`atomic_dir` would refuse, before any work is done
-    (a long run must not end in "cannot be written")."""
-    target = Path(target).absolute()
-    if target.exists() and not target.is_dir():
-        raise CodesignError(f"--out {target}: exists and is not a directory")
-    ours = (target / "provenance.json").exists() or (target / OUTPUT_MARKER).exists()
-    if target.is_dir() and any(target.iterdir()) and not ours and not force:
-        raise CodesignError(
-            f"--out {target}: exists, is not empty and is not a codesign output; use --force to replace it"
-        )
+    (a long run must not end in "cannot be written").
+
+    Parameters
+    ----------
+    target : Path
+        The ``--out`` folder.
+    force : bool
+        Replace a folder that is not a codesign output (or holds files it did not write).
+    need : int
+        Bytes the run will write (refused when the file system has less free).
+    """
+    target = check_target(target, "--out", folder=True)
+    if target.is_dir() and any(target.iterdir()) and not force:
+        owned, foreign = owned_output(target)
+        if not owned:
+            raise CodesignError(
+                f"--out {target}: exists, is not empty and is not a codesign output; use --force to replace it"
+            )
+        if foreign:
+            raise CodesignError(
+                f"--out {target}: holds files codesign did not write ({', '.join(foreign[:3])}"
+                f"{', …' if len(foreign) > 3 else ''}); use --force to replace it"
+            )
     parent = target.parent
     while not parent.exists():
         parent = parent.parent
-    if not parent.is_dir():
-        raise CodesignError(f"--out {target}: cannot be written ({parent} is not a directory)")
     try:  # a probe: permissions, read-only or pseudo file systems (/proc), full disks
         os.rmdir(tempfile.mkdtemp(dir=parent, prefix=".codesign-probe-"))
     except OSError as exc:
         raise CodesignError(
             f"--out {target}: cannot be written (cannot create a folder in {parent}: {exc.strerror})"
         ) from None
+    check_free(target, need, "--out")
 
 
 @contextlib.contextmanager
 def atomic_dir(target: Path, force: bool = False) -> Iterator[Path]:
-    """Yield a fresh sibling folder; on success it replaces ``target`` in one swap."""
+    """Yield a fresh sibling folder; on success it replaces ``target`` in one swap.
+
+    The run id goes into the folder's ``provenance.json`` and its marker
+    (:func:`codesign.paths.write_marker`), which lists every file written. An ``OSError``
+    while writing (a full disk) becomes one line; the previous output is untouched.
+
+    Parameters
+    ----------
+    target : Path
+        The output folder.
+    force : bool
+        Replace a folder that is not a codesign output.
+
+    Returns
+    -------
+    Iterator of Path
+        The temporary folder to write into.
+    """
     target = Path(target).absolute()
     check_out(target, force)
     try:
@@ -180,8 +231,12 @@ def atomic_dir(target: Path, force: bool = False) -> Iterator[Path]:
         raise CodesignError(f"--out {target}: cannot be written ({exc.strerror})") from None
     try:
         yield tmp
-        # a constant marker: commit-stable (provenance.json is machine-specific and not committed)
-        (tmp / OUTPUT_MARKER).write_text("written by codesign\n", encoding="utf-8")
+        run_id = content_run_id(tmp)
+        prov = tmp / "provenance.json"
+        if prov.exists():
+            data = json.loads(prov.read_text(encoding="utf-8"))
+            prov.write_text(json.dumps({**data, "run_id": run_id}, indent=2) + "\n", encoding="utf-8")
+        write_marker(tmp, run_id)
         if target.exists():
             old = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.old-"))
             os.replace(target, old / "x")
@@ -189,6 +244,12 @@ def atomic_dir(target: Path, force: bool = False) -> Iterator[Path]:
             shutil.rmtree(old, ignore_errors=True)
         else:
             os.replace(tmp, target)
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise CodesignError(
+            f"--out {target}: cannot write the results ({exc.strerror or exc}); nothing was kept "
+            "and the previous output is untouched"
+        ) from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

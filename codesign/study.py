@@ -32,9 +32,11 @@ from typing import Any
 
 import numpy as np
 
+from codesign import limits
 from codesign.errors import ConfigError
 from codesign.metrics import MetricsConfig, MetricSettings
 from codesign.params import parse_params
+from codesign.paths import check_name, slug
 from codesign.plant import Plant, as_matrix
 from codesign.realism import SimulatorOptions
 
@@ -47,6 +49,7 @@ __all__ = [
     "parse_override",
     "apply_overrides",
     "build_study",
+    "refuse_option",
 ]
 
 STUDIES_DIR = Path(str(resources.files("codesign") / "studies"))
@@ -54,7 +57,7 @@ STUDIES_DIR = Path(str(resources.files("codesign") / "studies"))
 #: ``KEY=VALUE`` strings or a mapping of dotted keys to values
 Overrides = Sequence[str] | Mapping[str, Any]
 
-MAX_STEPS = 10_000_000  # a run keeps its whole trajectory in memory
+MAX_SEED = 2**63 - 1  # numpy seeds and SQLite integers
 
 TOP_LEVEL = {
     "name", "description", "steps", "seed", "x0", "delta", "controllers", "output",
@@ -143,12 +146,30 @@ def builtin_studies() -> dict[str, Path]:
     return {p.stem: p for p in sorted(STUDIES_DIR.glob("*.toml"))}
 
 
-def load_study_dict(spec: str | Path) -> dict[str, Any]:
-    """The raw table of a built-in study name or a TOML file path."""
+def load_study_dict(spec: str | Path, _chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """The raw table of a built-in study name or a TOML file path.
+
+    ``base`` names a built-in study or a TOML path relative to the folder of the file that
+    names it (not the working folder); a cycle of ``base`` references is an error.
+
+    Parameters
+    ----------
+    spec : str or Path
+        A built-in study name or a ``.toml`` path.
+
+    Returns
+    -------
+    dict
+        The study table, ``base`` resolved (deep merge, this file's keys win).
+    """
     builtins = builtin_studies()
     path = builtins.get(str(spec)) if str(spec) in builtins else Path(spec)
     if not path.is_file():
         raise ConfigError("study", f"unknown study {str(spec)!r} (built-ins: {', '.join(builtins)}; or a .toml path)")
+    real = path.resolve()
+    if real in _chain:
+        cycle = " -> ".join(p.stem for p in (*_chain, real))
+        raise ConfigError("base", f"expected no cycle of base studies, got {cycle}")
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
@@ -157,12 +178,15 @@ def load_study_dict(spec: str | Path) -> dict[str, Any]:
         raise ConfigError(f"study {path.name}", f"expected UTF-8 text (byte {exc.start} is not)") from None
     except OSError as exc:
         raise ConfigError(f"study {path.name}", f"cannot be read ({exc.strerror})") from None
-    data.setdefault("name", path.stem)
+    data.setdefault("name", slug(path.stem))
     if "base" in data:  # inherit from another study, this file's keys win (deep merge)
         base = data.pop("base")
         if not isinstance(base, str) or base == path.stem:
             raise ConfigError("base", f"expected the name of another study, got {base!r}")
-        data = _merge(load_study_dict(base), data)
+        near = real.parent / base  # a path is relative to this file's folder, never the working folder
+        if base not in builtins and not near.is_file():
+            raise ConfigError("study", f"unknown study {base!r} (built-ins: {', '.join(builtins)}; or a .toml path)")
+        data = _merge(load_study_dict(base if base in builtins else near, (*_chain, real)), data)
     return data
 
 
@@ -268,7 +292,30 @@ def _int(data: Mapping[str, Any], key: str, default: int, minimum: int, maximum:
     if not isinstance(v, int) or isinstance(v, bool) or v < minimum:
         raise ConfigError(key, f"expected an integer >= {minimum}, got {v!r}")
     if maximum is not None and v > maximum:
-        raise ConfigError(key, f"expected an integer <= {maximum:,} (trajectories are kept in memory), got {v!r}")
+        raise ConfigError(key, f"expected an integer <= {maximum}, got {v!r}")
+    return v
+
+
+def refuse_option(flag: str, value: object, why: str) -> None:
+    """Refuse an option that would have no effect rather than ignore it.
+
+    Parameters
+    ----------
+    flag : str
+        The option, e.g. ``"--controllers"``.
+    value : object
+        Its value; ``None`` (not given) is fine.
+    why : str
+        Why it has no effect here.
+    """
+    if value is not None:
+        raise ConfigError(flag, f"not accepted here ({why})")
+
+
+def _text(data: Mapping[str, Any], key: str) -> str:
+    v = data.get(key, "")
+    if not isinstance(v, str) or "\0" in v or len(v) > 10_000:
+        raise ConfigError(key, f"expected a line of text (a string of at most 10,000 characters), got {v!r:.60}")
     return v
 
 
@@ -288,14 +335,17 @@ def build_study(data: Mapping[str, Any], warn: bool = True) -> Study:
     dist = data.get("disturbance", [])
     if not isinstance(dist, list):
         raise ConfigError("disturbance", "expected an array of tables [[disturbance]]")
+    if isinstance(plant_t.get("A"), list):  # bounded before numpy reads it
+        limits.check("states", len(plant_t["A"]), "plant.A")
     plant = Plant.from_data(
         plant_t.get("A"), plant_t.get("B"), plant_t.get("D"), plant_t.get("E"),
         delta=data.get("delta", 0.0), disturbance=dist, warn=warn,
         dt=plant_t.get("dt"), continuous=plant_t.get("continuous"),
     )
     x0 = as_matrix(data.get("x0", [0.0] * plant.nx), "x0", (plant.nx, 1)).ravel()
-    steps = _int(data, "steps", 200, 1, MAX_STEPS)
-    seed = _int(data, "seed", 0, 0)
+    steps = _int(data, "steps", 200, 1)
+    limits.check("steps", steps, "steps")
+    seed = _int(data, "seed", 0, 0, MAX_SEED)
     ctrl = data.get("controllers", ["robust"])
     if isinstance(ctrl, str):
         ctrl = [c for c in ctrl.split(",") if c]
@@ -310,6 +360,9 @@ def build_study(data: Mapping[str, Any], warn: bool = True) -> Study:
             raise ConfigError(name, "expected a table of controller parameters")
         parse_params(CONTROLLERS[name].config, table, prefix=name)  # fail early, before any run
         params[name] = dict(table)
+    if isinstance(window := params.get("imsmc", {}).get("N"), int):
+        limits.check("imsmc.N", window, "imsmc.N")
+    limits.check("samples", steps * len(ctrl), "steps × controllers")
     metrics = parse_params(MetricsConfig, data.get("metrics"), prefix="metrics")
     output = None
     if "output" in data:
@@ -320,8 +373,8 @@ def build_study(data: Mapping[str, Any], warn: bool = True) -> Study:
     sim = SimulatorOptions.from_data(data.get("u_max"), data.get("noise_std"), plant.nu, plant.nx, seed)
     return Study(
         simulator=sim,
-        name=str(data.get("name", "study")),
-        description=str(data.get("description", "")),
+        name=check_name(data.get("name", "study")),
+        description=_text(data, "description"),
         plant=plant,
         x0=x0,
         steps=steps,

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from codesign import limits
 from codesign.commands.common import add_study_arguments, progress
 from codesign.errors import ConfigError
 
@@ -21,10 +22,13 @@ def parse_range(text: str) -> list[float]:
         if ":" in text:
             start, stop, count = text.split(":")
             n = int(count)
+            limits.check("phi0", n, "--phi0")  # before numpy allocates n values
             if n < 1:
                 raise ValueError
             return [float(v) for v in np.linspace(float(start), float(stop), n)]
         return [float(v) for v in text.split(",") if v.strip()]
+    except ConfigError:
+        raise
     except ValueError:
         raise ConfigError("--phi0", f"expected START:STOP:COUNT or a comma list of numbers, got {text!r}") from None
 

@@ -425,6 +425,7 @@ def run_compare(data: Mapping[str, Any], overrides: Sequence[str], out: Path | N
     """
     import tomli_w
 
+    from codesign.paths import check_name
     from codesign.results import atomic_dir, provenance, write_json, write_text_atomic
 
     data = copy.deepcopy(dict(data))
@@ -439,7 +440,7 @@ def run_compare(data: Mapping[str, Any], overrides: Sequence[str], out: Path | N
         else:
             case_sets.append(text)
     rows, refused = compare_rows(data["compare"], case_sets, progress)
-    name = str(data.get("name", "compare"))
+    name = check_name(data.get("name", "compare"))
     target = out or Path("runs") / name
     with atomic_dir(target, force=force) as tmp:
         write_text_atomic(tmp / "compare.csv", csv_text(rows, COLUMNS))

@@ -33,6 +33,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from codesign.errors import CodesignError
+from codesign.sweep import lifeline
 from codesign.sweep.store import utc_now
 from codesign.tables import jsonable
 
@@ -183,7 +184,7 @@ def run_chunk(
                 "started": started,
                 "finished": finished,
                 "worker": _worker(),
-                "engine": engine,
+                "engine": o.get("engine") or engine,  # run_batch hands some configs to the python engine
                 "trajectory": None,
             }
         )
@@ -240,6 +241,9 @@ class ProcessExecutor:
         self._ctx = multiprocessing.get_context(
             "forkserver" if "forkserver" in methods else "spawn"
         )
+        if "forkserver" in methods:  # the forkserver dies with this process (.lifeline)
+            os.environ[lifeline.ENV] = str(os.getpid())  # not inherited from a parent codesign
+            self._ctx.set_forkserver_preload(["codesign.sweep.lifeline"])
 
     def run(
         self,
@@ -256,7 +260,9 @@ class ProcessExecutor:
         try:
             while queue or suspects or running:
                 if pool is None:
-                    pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=self._ctx)
+                    pool = ProcessPoolExecutor(
+                        max_workers=self.jobs, mp_context=self._ctx, initializer=lifeline.watch_parent
+                    )
                 if suspects:
                     if not running:
                         item = suspects.popleft()
@@ -292,6 +298,11 @@ class ProcessExecutor:
                     running.clear()
                     pool.shutdown(wait=False, cancel_futures=True)
                     pool = None
+        except BaseException:  # SIGTERM, Ctrl-C, an error: stop the workers now, not after their chunks
+            if pool is not None:
+                for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                    proc.terminate()
+            raise
         finally:
             if pool is not None:
                 pool.shutdown(wait=False, cancel_futures=True)
@@ -308,7 +319,7 @@ class DaskExecutor:
 
     name = "dask"
 
-    def __init__(self, client: Any) -> None:
+    def __init__(self, client: Any, timeout: float = 10.0) -> None:
         try:
             import distributed
         except ImportError:
@@ -318,10 +329,10 @@ class DaskExecutor:
         self._distributed = distributed
         if isinstance(client, str):
             try:
-                client = distributed.Client(client, timeout="20s")
-            except OSError as exc:
+                client = distributed.Client(client, timeout=f"{timeout}s")
+            except Exception as exc:  # OSError, TimeoutError, ValueError: any failure is one line
                 raise CodesignError(
-                    f"--dask {client}: cannot reach the scheduler ({exc})"
+                    f"--dask {client}: cannot reach the scheduler within {timeout:g} s ({_error_line(exc)})"
                 ) from None
             self._owned = True
         else:
