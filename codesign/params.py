@@ -13,13 +13,19 @@ from typing import Any, TypeVar
 
 from codesign.errors import ConfigError
 
-__all__ = ["param", "parse_params", "params_doc", "Check"]
+__all__ = ["param", "parse_params", "params_doc", "params_schema", "Check"]
 
 T = TypeVar("T")
 Check = Callable[[Any], str | None]  # returns what was expected when the value is bad
 
 
-def param(default: Any, check: Check | None = None, doc: str = "") -> Any:
+def param(
+    default: Any, check: Check | None = None, doc: str = "", choices: tuple[str, ...] | None = None
+) -> Any:
+    """A parameter field; ``choices`` (named options, e.g. readings of a printed law) implies
+    the check :func:`one_of` and is listed by `codesign controllers --json`."""
+    if choices is not None and check is None:
+        check = one_of(*choices)
     return dataclasses.field(default=default, metadata={"check": check, "doc": doc})
 
 
@@ -55,6 +61,7 @@ def one_of(*choices: str) -> Check:
     def check(v: Any) -> str | None:
         return None if v in choices else f"expected one of {', '.join(map(repr, choices))}"
 
+    check.choices = choices  # type: ignore[attr-defined]  # listed by params_schema
     return check
 
 
@@ -89,3 +96,27 @@ def parse_params(cls: type[T], values: Mapping[str, Any] | None, prefix: str) ->
 def params_doc(cls: type) -> list[tuple[str, Any, str]]:
     """``(name, default, doc)`` for each parameter: what `codesign controllers` prints."""
     return [(f.name, f.default, f.metadata.get("doc", "")) for f in dataclasses.fields(cls)]
+
+
+def params_schema(cls: type) -> dict[str, dict[str, Any]]:
+    """``{name: {"default": …, "doc": …[, "choices": [...]]}}``: the JSON listing of a
+    parameter dataclass (``choices`` only where the parameter has them).
+
+    Parameters
+    ----------
+    cls
+        A dataclass declared with :func:`param` fields.
+
+    Returns
+    -------
+    dict
+        One entry per field, in declaration order.
+    """
+    out: dict[str, dict[str, Any]] = {}
+    for f in dataclasses.fields(cls):  # type: ignore[arg-type]
+        entry: dict[str, Any] = {"default": f.default, "doc": f.metadata.get("doc", "")}
+        choices = getattr(f.metadata.get("check"), "choices", None)
+        if choices:
+            entry["choices"] = list(choices)
+        out[f.name] = entry
+    return out

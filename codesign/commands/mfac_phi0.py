@@ -29,6 +29,7 @@ HELP = (
 GROWTH = 10.0
 
 COLUMNS = (
+    "reading",
     "phi0",
     "status",
     "diverged",
@@ -64,6 +65,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="1:60:60",
         help="values of φ̂(0): START:STOP:COUNT or a list (default 1:60:60)",
     )
+    p.add_argument(
+        "--readings",
+        default="all",
+        help="comma-separated mfac readings to sweep, or 'all' (default; codesign controllers mfac)",
+    )
     p.add_argument("--out", type=Path, help="output folder (default: runs/<study>-phi0)")
     p.add_argument(
         "--force",
@@ -72,10 +78,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
+def parse_readings(text: str) -> list[str]:
+    """``all`` or a comma list of :data:`codesign.controllers.mfac.READINGS`."""
+    from codesign.controllers.mfac import READINGS
+
+    names = list(READINGS) if text.strip() == "all" else [r.strip() for r in text.split(",") if r.strip()]
+    bad = [r for r in names if r not in READINGS]
+    if bad or not names:
+        raise ConfigError("--readings", f"expected 'all' or some of {', '.join(READINGS)}, got {text!r}")
+    return names
+
+
 def sweep(
-    study_spec: str, overrides: Sequence[str], values: Sequence[float]
+    study_spec: str, overrides: Sequence[str], values: Sequence[float], reading: str | None = None
 ) -> list[dict[str, Any]]:
-    """One ``mfac`` run per ``φ̂(0)``; settling of ``|y|`` with the study's ``metrics.tol``."""
+    """One ``mfac`` run per ``φ̂(0)`` under ``reading`` (``None``: the study's, else the
+    default); settling of ``|y|`` with the study's ``metrics.tol``."""
     from codesign.metrics import settled_from
     from codesign.runner import run_controller
     from codesign.study import load_study
@@ -84,8 +102,11 @@ def sweep(
     for phi0 in values:
         if phi0 == 0:
             raise ConfigError("--phi0", "φ̂(0) = 0 is not allowed (the reset rule needs its sign)")
+        pinned = [] if reading is None else [f'mfac.reading="{reading}"']
         study = load_study(
-            study_spec, [*overrides, 'controllers=["mfac"]', f"mfac.phi0={phi0!r}"], warn=False
+            study_spec,
+            [*overrides, 'controllers=["mfac"]', f"mfac.phi0={float(phi0)!r}", *pinned],
+            warn=False,
         )
         if study.output is None:
             raise ConfigError(
@@ -98,6 +119,7 @@ def sweep(
         diverged = run.trajectory.status == "diverged" or not y[-1] <= GROWTH * max(y[0], 1.0)
         rows.append(
             {
+                "reading": study.controller_params["mfac"].get("reading", "default"),
                 "phi0": float(phi0),
                 "status": run.trajectory.status,
                 "diverged": "yes" if diverged else "no",
@@ -132,12 +154,19 @@ def table_md(rows: Sequence[dict[str, Any]], title: str) -> str:
         "",
         f"{len(rows)} runs, {n_div} diverged.",
         "",
-        "| φ̂(0) | diverged | final abs y | max abs y | settling step | stop step | PPD resets |",
-        "| ---: | :---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for reading in dict.fromkeys(r["reading"] for r in rows):
+        of = [r for r in rows if r["reading"] == reading]
+        div = [f"{r['phi0']:g}" for r in of if r["diverged"] == "yes"]
+        lines.append(f"- reading `{reading}`: {len(div)} of {len(of)} diverged ({', '.join(div) or 'none'})")
+    lines += [
+        "",
+        "| reading | φ̂(0) | diverged | final abs y | max abs y | settling step | stop step | PPD resets |",
+        "| :--- | ---: | :---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for r in rows:
         lines.append(
-            f"| {r['phi0']:g} | {r['diverged']} | {r['final_abs_y']:.4g} | {r['max_abs_y']:.4g} | "
+            f"| {r['reading']} | {r['phi0']:g} | {r['diverged']} | {r['final_abs_y']:.4g} | {r['max_abs_y']:.4g} | "
             f"{_cell(r['settling_step'])} | {_cell(r['stop_step'])} | {_cell(r['phi_resets'])} |"
         )
     return "\n".join(lines) + "\n"
@@ -146,13 +175,14 @@ def table_md(rows: Sequence[dict[str, Any]], title: str) -> str:
 def plot_sweep(rows: Sequence[dict[str, Any]], path: Path, title: str) -> None:
     from codesign.figures import plt
 
-    phi = np.array([r["phi0"] for r in rows])
     fig, ax = plt.subplots(figsize=(6.4, 3.6))
-    ax.semilogy(phi, [r["final_abs_y"] for r in rows], "o-", ms=3, label="final |y|")
-    ax.semilogy(phi, [r["max_abs_y"] for r in rows], "s--", ms=3, label="max |y|")
-    div = [r["phi0"] for r in rows if r["diverged"] == "yes"]
-    for i, p in enumerate(div):
-        ax.axvline(p, color="C3", alpha=0.3, label="diverged" if i == 0 else None)
+    for j, reading in enumerate(dict.fromkeys(r["reading"] for r in rows)):
+        of = [r for r in rows if r["reading"] == reading]
+        phi = np.array([r["phi0"] for r in of])
+        ax.semilogy(phi, [r["final_abs_y"] for r in of], "o-", ms=3, color=f"C{j}", label=f"{reading}: final |y|")
+        ax.semilogy(phi, [r["max_abs_y"] for r in of], "s--", ms=3, color=f"C{j}", alpha=0.6, label=f"{reading}: max |y|")
+        div = [r["phi0"] for r in of if r["diverged"] == "yes"]
+        ax.plot(div, [1e-6] * len(div), "x", color=f"C{j}", label=f"{reading}: diverged")
     ax.axvline(40, color="0.5", ls=":", label="paper: φ̂(0) = 40")
     ax.set_xlabel(r"$\hat\phi(0)$")
     ax.set_ylabel("|y|")
@@ -173,7 +203,8 @@ def main(args: argparse.Namespace) -> int:
     out = args.out or Path("runs") / f"{Path(str(args.study)).stem}-phi0"
     check_out(out, force=args.force)  # before the runs
     progress(f"[{args.study}] mfac for {len(values)} values of φ̂(0) …")
-    rows = sweep(args.study, args.overrides, values)
+    readings = parse_readings(args.readings)
+    rows = [row for reading in readings for row in sweep(args.study, args.overrides, values, reading)]
     title = f"{args.study}: data-driven SMC (mfac) against φ̂(0)"
     with atomic_dir(out, force=args.force) as tmp:
         write_text_atomic(tmp / "phi0_sweep.csv", table_csv(rows))
@@ -181,7 +212,7 @@ def main(args: argparse.Namespace) -> int:
         plot_sweep(rows, tmp / "phi0_sweep.png", title)
         write_json(
             tmp / "provenance.json",
-            provenance(None, {"phi0": values, "overrides": list(args.overrides)}),
+            provenance(None, {"phi0": values, "readings": readings, "overrides": list(args.overrides)}),
         )
     n_div = sum(r["diverged"] == "yes" for r in rows)
     progress(f"  {n_div} of {len(rows)} runs diverged; wrote {out}")

@@ -23,17 +23,36 @@ Taken from the standard method (and from this paper):
 Reconstructed (the roles given to the paper's numbers):
 
 - adaptation, driven by ``|s|`` and applied after the input is computed; the paper's
-  subscripts group ``δ0, q0, α0, Tp0`` with ``k̂0`` and ``α1, Tp1`` with ``k̂1``::
+  subscripts group ``δ0, q0, α0, Tp0`` with ``k̂0`` and ``α1, Tp1`` with ``k̂1``. Where
+  ``δ0 = 150`` enters is not printed; ``reading`` chooses (docs/baselines.md measures both):
+
+  ``reading = "rate"`` (default) — ``δ0`` is also the scale of the ``k̂1`` adaptation rate::
 
       T k̂0(k+1) = T k̂0(k) + Tp0 ( |s(k)|^α0 − δ0 T k̂0(k) )      (power-term gain, leakage δ0)
-      T k̂1(k+1) = T k̂1(k) + Tp1 |s(k)|^α1                         (proportional gain)
+      T k̂1(k+1) = T k̂1(k) + δ0 Tp1 |s(k)|^α1                      (proportional gain, rate 0.06)
 
-  each then capped at ``gain_max``. ``Tp_i`` the adaptation rates, ``αi`` the exponents of
-  ``|s|``, ``δ0`` the leakage (σ-modification) of the power-term gain: the standard remedy for
-  the over-estimation that pure integral adaptation of a switching gain shows in discrete
-  time (measured: without it ``T k̂0`` creeps to 0.43 and ``s`` never settles). The ceiling
-  ``gain_max = 1`` (deadbeat, ``1 − T k̂1 ≥ 0``) is this project's safeguard, not the
-  paper's; the steps at which it binds are reported (``gain_ceiling_steps``);
+  Example 1: settles at k = 10 (case 1; robust 29) and k = 28 (case 2; robust 43), max
+  ``|x1|`` 9.0 and 12.8 (robust 8.8 and 13.3): faster than robust, as the paper says. It
+  does not reproduce "hard to recover after the disturbance" (7 and 23 steps; robust 21, 32).
+
+  ``reading = "leakage"`` (this project's first reading) — ``δ0`` only the leakage::
+
+      T k̂0(k+1) = T k̂0(k) + Tp0 ( |s(k)|^α0 − δ0 T k̂0(k) )
+      T k̂1(k+1) = T k̂1(k) + Tp1 |s(k)|^α1                         (rate 0.0004)
+
+  Example 1: never settles before the burst (case 1 and 2), max ``|x1|`` 92 and 692:
+  slower than robust, against the paper's text.
+
+  Why ``"rate"`` is the default: both readings use every printed number, but only ``"rate"``
+  gives what the text says (faster than robust in case 1). ``δ0`` as a leakage on its own
+  needs ``Tp0·δ0 < 1`` (0.06 here) to be stable; as a rate factor the same product is the
+  per-step gain growth, which matches ``T k̂1`` reaching the robust ``μ0 = 0.1`` within the
+  first few steps. Both gains are then capped at ``gain_max``. The leakage (σ-modification)
+  on the power-term gain is the standard remedy for the over-estimation that pure integral
+  adaptation of a switching gain shows in discrete time (measured: without it ``T k̂0``
+  creeps to 0.43 and ``s`` never settles). The ceiling ``gain_max = 1`` (deadbeat,
+  ``1 − T k̂1 ≥ 0``) is this project's safeguard, not the paper's; the steps at which it
+  binds are reported (``gain_ceiling_steps``);
 - ``q0`` the exponent of the power term (``0 < q0 < 1``, the power reaching law).
 
 Elementwise for ``nu > 1`` (one pair of gains per channel).
@@ -55,7 +74,10 @@ from codesign.plant import NominalModel
 from codesign.reaching import sgn
 from codesign.surface import gbar, resolve_surface
 
-__all__ = ["AdaptiveConfig", "AdaptiveSMC", "adapt_gains", "adaptive_target"]
+__all__ = ["AdaptiveConfig", "AdaptiveSMC", "READINGS", "adapt_gains", "adaptive_target"]
+
+#: where δ0 enters the adaptation (module docstring; docs/baselines.md)
+READINGS = ("rate", "leakage")
 
 
 @dataclass(frozen=True)
@@ -77,6 +99,12 @@ class AdaptiveConfig:
         "lmi", None, "surface: 'lmi' (Lemma 1, the robust G), 'paper', 'zero' or a matrix"
     )
     lmi_solver: str = param("SCS", one_of("SCS", "CLARABEL"), "cvxpy solver for the LMI: SCS or CLARABEL")
+    reading: str = param(
+        "rate",
+        doc="where δ0 enters: 'rate' (δ0·Tp1 is the T k̂1 rate, leakage δ0 on T k̂0; "
+        "faster than robust, as the paper says) or 'leakage' (δ0 only the T k̂0 leakage; slower)",
+        choices=READINGS,
+    )
 
     def validate(self, prefix: str) -> None:
         if not self.Tp0 * self.delta0 < 1:
@@ -100,10 +128,27 @@ def adaptive_target(s: np.ndarray, Tk0: np.ndarray, Tk1: np.ndarray, q0: float) 
 def adapt_gains(
     s: np.ndarray, Tk0: np.ndarray, Tk1: np.ndarray, cfg: AdaptiveConfig
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``(T k̂0(k+1), T k̂1(k+1))`` from ``s(k)`` and the gains at ``k`` (the reconstructed law)."""
+    """``(T k̂0(k+1), T k̂1(k+1))`` from ``s(k)`` and the gains at ``k`` (the reconstructed law
+    under ``cfg.reading``).
+
+    Parameters
+    ----------
+    s
+        The sliding variable ``s(k)``.
+    Tk0, Tk1
+        The gains ``T k̂0(k)``, ``T k̂1(k)``.
+    cfg
+        The parameters; ``cfg.reading`` says where ``δ0`` enters.
+
+    Returns
+    -------
+    tuple of ndarray
+        ``T k̂0(k+1)``, ``T k̂1(k+1)``, each capped at ``gain_max``.
+    """
     a = np.abs(s)
+    rate1 = cfg.Tp1 * (cfg.delta0 if cfg.reading == "rate" else 1.0)
     Tk0_next = np.minimum(Tk0 + cfg.Tp0 * (a**cfg.alpha0 - cfg.delta0 * Tk0), cfg.gain_max)
-    Tk1_next = np.minimum(Tk1 + cfg.Tp1 * a**cfg.alpha1, cfg.gain_max)
+    Tk1_next = np.minimum(Tk1 + rate1 * a**cfg.alpha1, cfg.gain_max)
     return Tk0_next, Tk1_next
 
 
@@ -156,7 +201,8 @@ class AdaptiveSMC:
     "adaptive reaching-law SMC: two |s|-adapted gains T k̂0, T k̂1, robust G (MXLZ2020TCS)",
     "Reconstruction: the paper cites MXLZ2020TCS by key and prints only its parameter values; "
     "reaching law s+ = s − Tk̂1 s − Tk̂0 |s|^q0 sgn s, |s|-driven adaptation, δ0 a leakage on Tk̂0 "
-    "(roles chosen by this project, docs/baselines.md)",
+    "and (reading 'rate', default) the scale of the Tk̂1 rate (roles chosen by this project, "
+    "docs/baselines.md)",
 )
 def _make(config: AdaptiveConfig, model: NominalModel, context: Mapping[str, Any]) -> AdaptiveSMC:
     return AdaptiveSMC(config, model)

@@ -24,10 +24,31 @@ Reconstructed (the roles given to the paper's numbers):
   ``n = 1`` is read as the number of outputs (= inputs), so only SISO loops are accepted;
 - the power-rate reaching law ``s(k+1) = (1 − α) s(k) − δ |s(k)|^γ sgn s(k)`` (``α = 0.1``
   like the robust ``μ0``, ``δ = 0.01`` like its ``ξT``, ``γ = 0.5`` the power); through the
-  data model it asks ``φ Δu(k) = α s(k) + δ |s(k)|^γ sgn s(k)`` (constant ``y_d``), so::
+  data model it asks ``φ Δu(k) = α s(k) + δ |s(k)|^γ sgn s(k)`` (constant ``y_d``). How the
+  estimate is inverted is not printed; ``reading`` chooses (docs/baselines.md measures both):
+
+  ``reading = "inverse"`` (default) — the reaching law inverted through the data model,
+  without Hou's ``λ`` regularisation (``λ`` is then unused)::
+
+      Δu(k) = β ( α s(k) + δ |s(k)|^γ sgn s(k) ) / φ̂(k)
+
+  Example 2 (Δ = 0.8; ``codesign mfac-phi0 --phi0 1:60:60``): diverges for every
+  φ̂(0) ≤ 31, for 15 of the 21 values 32…52 (converges at 32, 33, 38, 40, 41) and for none
+  ≥ 53: divergence for small ``φ̂(0)`` and convergence above a threshold, with the paper's
+  40 among the converging values, as "diverging until φ̂(0) reaches 40" describes.
+
+  ``reading = "hou"`` (this project's first reading) — Hou's regularised inverse::
 
       Δu(k) = β φ̂(k) / (λ + φ̂(k)²) · ( α s(k) + δ |s(k)|^γ sgn s(k) )
 
+  whose gain is capped at ``βα/(2√λ) = 0.45`` for every ``φ̂``, while a fixed-gain loop
+  ``u(k) = u(k−1) − K y(k)`` on this plant goes unstable between ``K = 1`` and ``K = 2``: it
+  never diverges for ``φ̂(0) > 0`` (0 of 60 for φ̂(0) = 1…60), against the paper's text.
+
+  Why ``"inverse"`` is the default: the paper's one statement about this baseline's behaviour
+  is the divergence below a threshold of ``φ̂(0)``; only ``"inverse"`` has one, near the
+  printed 40. It leaves the printed ``λ = 1`` unused, which ``"hou"`` does not, so neither
+  reading fits every printed number; the text decides;
 - the reset threshold ``ε`` is not among the printed values; default ``1e-5`` (Hou's usual).
 
 **Information.** The simulator hands every controller the full state ``x``; this one
@@ -49,7 +70,10 @@ from codesign.params import int_at_least, nonnegative, number, open_unit, param,
 from codesign.plant import NominalModel
 from codesign.reaching import sgn
 
-__all__ = ["MFACConfig", "MFACSMC", "ppd_update", "mfac_increment"]
+__all__ = ["MFACConfig", "MFACSMC", "READINGS", "ppd_update", "mfac_increment"]
+
+#: how the PPD estimate is inverted in the input increment (module docstring)
+READINGS = ("inverse", "hou")
 
 
 def _nonzero(v: Any) -> str | None:
@@ -79,6 +103,12 @@ class MFACConfig:
         1e-5, positive, "ε, reset threshold (not in the paper; Hou's usual value)"
     )
     y_d: float = param(0.0, number, "y_d, constant output target")
+    reading: str = param(
+        "inverse",
+        doc="input increment: 'inverse' (Δu = β(αs + δ|s|^γ sgn s)/φ̂; diverges below a "
+        "threshold of φ̂(0), as the paper says) or 'hou' (β φ̂/(λ + φ̂²)(…); never diverges)",
+        choices=READINGS,
+    )
 
     def validate(self, prefix: str) -> None:
         if not self.eta <= 2:
@@ -101,8 +131,26 @@ def ppd_update(phi_prev: float, du_prev: float, dy: float, cfg: MFACConfig) -> t
 
 
 def mfac_increment(phi: float, s: float, cfg: MFACConfig) -> float:
-    """``Δu(k) = β φ̂/(λ + φ̂²) · (α s + δ |s|^γ sgn s)``: the reaching law through the data model."""
+    """The input increment: the reaching law through the data model, under ``cfg.reading``.
+
+    Parameters
+    ----------
+    phi
+        The PPD estimate ``φ̂(k)`` (non-zero: the reset rule keeps it away from 0).
+    s
+        The sliding variable ``s(k) = y_d − y(k)``.
+    cfg
+        The parameters.
+
+    Returns
+    -------
+    float
+        ``β (α s + δ |s|^γ sgn s) / φ̂`` (``"inverse"``) or
+        ``β φ̂/(λ + φ̂²) · (α s + δ |s|^γ sgn s)`` (``"hou"``).
+    """
     demand = cfg.alpha * s + cfg.delta * abs(s) ** cfg.gamma * float(sgn(s))
+    if cfg.reading == "inverse":
+        return cfg.beta * demand / phi
     return cfg.beta * phi / (cfg.lam + phi**2) * demand
 
 
@@ -155,7 +203,8 @@ class MFACSMC:
     MFACConfig,
     "data-driven SMC: CFDL-MFAC pseudo-gradient + output-error reaching law (EOR2018IJC)",
     "Reconstruction: Hou's CFDL-MFAC estimator and reset rule (standard); sliding variable, "
-    "reaching law and the roles of β, α, δ, γ, n chosen by this project (docs/baselines.md)",
+    "reaching law, its inversion (reading) and the roles of β, α, δ, γ, n chosen by this project "
+    "(docs/baselines.md)",
 )
 def _make(config: MFACConfig, model: NominalModel, context: Mapping[str, Any]) -> MFACSMC:
     C = context.get("output")
