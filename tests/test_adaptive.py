@@ -29,8 +29,34 @@ def test_paper_values_are_the_defaults() -> None:
     )
 
 
+def test_default_reading_scales_the_proportional_rate() -> None:
+    assert AdaptiveConfig().reading == "rate"
+    # s = −4: Tk̂0 = 0.01 + 0.0004·(4 − 150·0.01) = 0.011 (as "leakage"), Tk̂1 = 150·0.0004·4 = 0.24
+    Tk0, Tk1 = adapt_gains(np.array([-4.0]), np.array([0.01]), np.array([0.0]), AdaptiveConfig())
+    assert Tk0[0] == pytest.approx(0.011, rel=1e-13) and Tk1[0] == pytest.approx(0.24, rel=1e-13)
+    # the rate reading is the leakage reading with Tp1 → δ0·Tp1
+    s, a, b = np.array([1.7]), np.array([0.02]), np.array([0.1])
+    np.testing.assert_allclose(
+        adapt_gains(s, a, b, AdaptiveConfig()),
+        adapt_gains(s, a, b, AdaptiveConfig(reading="leakage", Tp1=150.0 * 0.0004)),
+        rtol=1e-14,
+    )
+
+
+@pytest.mark.parametrize(("reading", "faster"), [("rate", True), ("leakage", False)])
+def test_each_reading_against_robust_on_example1(reading: str, faster: bool) -> None:
+    # what docs/baselines.md reports: only "rate" settles before robust (paper: faster)
+    from codesign.runner import run_controller
+    from codesign.study import load_study
+
+    st = load_study("example1-case1", [f'adaptive.reading="{reading}"'], warn=False)
+    a = run_controller(st, "adaptive").metrics["settling_step"]
+    r = run_controller(st, "robust").metrics["settling_step"]
+    assert (a is not None and a < r) is faster
+
+
 def test_adaptation_by_hand() -> None:
-    cfg = AdaptiveConfig()
+    cfg = AdaptiveConfig(reading="leakage")
     # s = −4: Tk̂0 = 0.01 + 0.0004·(4 − 150·0.01) = 0.011, Tk̂1 = 0 + 0.0004·4 = 0.0016
     Tk0, Tk1 = adapt_gains(np.array([-4.0]), np.array([0.01]), np.array([0.0]), cfg)
     assert Tk0[0] == pytest.approx(0.011, rel=1e-13) and Tk1[0] == pytest.approx(0.0016, rel=1e-13)
@@ -40,7 +66,7 @@ def test_adaptation_by_hand() -> None:
         0.0024, rel=1e-13
     )
     # α = 2 and the ceiling: Tk̂0 = 0.001 + 0.0004·(9 − 0.15) = 0.00454 → 0.004; Tk̂1 = 0.0036
-    cfg2 = AdaptiveConfig(alpha0=2.0, alpha1=2.0, gain_max=0.004, Tk0_init=0.001)
+    cfg2 = AdaptiveConfig(alpha0=2.0, alpha1=2.0, gain_max=0.004, Tk0_init=0.001, reading="leakage")
     Tk0, Tk1 = adapt_gains(np.array([3.0]), np.array([0.001]), np.array([0.0]), cfg2)
     assert Tk0[0] == 0.004 and Tk1[0] == pytest.approx(0.0036, rel=1e-13)
 
@@ -75,16 +101,17 @@ def test_realises_the_reaching_law_on_random_nominal_plants(
         _check_reaching_law(nominal, params, rng.normal(size=4) * 3)
 
 
-def test_telemetry_follows_the_adaptation() -> None:
+@pytest.mark.parametrize(("reading", "rate1"), [("leakage", 0.0004), ("rate", 0.06)])
+def test_telemetry_follows_the_adaptation(reading: str, rate1: float) -> None:
     plant = paper_plant(delta=0.0, disturbance=False)
-    ctrl = make_controller("adaptive", {"G": "paper"}, plant.nominal())
+    ctrl = make_controller("adaptive", {"G": "paper", "reading": reading}, plant.nominal())
     tr = simulate(plant, ctrl, PAPER_X0, 5)
     Tk0, Tk1 = 0.01, 0.0
     for k in range(5):
         assert tr.extra["Tk0_1"][k] == pytest.approx(Tk0, rel=1e-12)
         assert tr.extra["Tk1_1"][k] == pytest.approx(Tk1, rel=1e-12)
         a = abs(tr.s[k, 0])
-        Tk0, Tk1 = Tk0 + 0.0004 * (a - 150.0 * Tk0), Tk1 + 0.0004 * a
+        Tk0, Tk1 = Tk0 + 0.0004 * (a - 150.0 * Tk0), min(Tk1 + rate1 * a, 1.0)
 
 
 @pytest.mark.parametrize(
@@ -96,6 +123,7 @@ def test_telemetry_follows_the_adaptation() -> None:
         ({"Tp1": -1.0}, "adaptive.Tp1"),
         ({"G": "nope"}, "adaptive.G"),
         ({"alpha0": 0.0}, "adaptive.alpha0"),
+        ({"reading": "bogus"}, "adaptive.reading"),
     ],
 )
 def test_bad_parameters_name_the_field(params: dict, field: str) -> None:

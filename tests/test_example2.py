@@ -59,7 +59,7 @@ def test_parse_range() -> None:
 
 def test_sweep_command_writes_its_files(tmp_path: Path) -> None:
     out = tmp_path / "sweep"
-    assert main(["mfac-phi0", "--phi0=-1,20,40", "--out", str(out)]) == 0
+    assert main(["mfac-phi0", "--phi0=-1,20,40", "--readings", "hou", "--out", str(out)]) == 0
     for name in ("phi0_sweep.csv", "phi0_sweep.md", "phi0_sweep.png", "provenance.json"):
         assert (out / name).is_file()
     rows = list(csv.DictReader((out / "phi0_sweep.csv").read_text().splitlines()))
@@ -67,8 +67,24 @@ def test_sweep_command_writes_its_files(tmp_path: Path) -> None:
     assert rows[0]["diverged"] == "yes"  # wrong-sign PPD: the loop runs away
     assert rows[2]["diverged"] == "no" and float(rows[2]["final_abs_y"]) < 0.05
     first = (out / "phi0_sweep.csv").read_bytes()
-    assert main(["mfac-phi0", "--phi0=-1,20,40", "--out", str(out)]) == 0
+    assert main(["mfac-phi0", "--phi0=-1,20,40", "--readings", "hou", "--out", str(out)]) == 0
     assert (out / "phi0_sweep.csv").read_bytes() == first  # deterministic
+
+
+def test_sweep_per_reading(tmp_path: Path) -> None:
+    # the measured behaviour of each reading (docs/baselines.md): only the unregularised
+    # inverse diverges for a small positive φ̂(0); both converge at the paper's 40
+    out = tmp_path / "sweep"
+    assert main(["mfac-phi0", "--phi0=5,40", "--out", str(out)]) == 0
+    rows = list(csv.DictReader((out / "phi0_sweep.csv").read_text().splitlines()))
+    got = {(r["reading"], float(r["phi0"])): r["diverged"] for r in rows}
+    assert got == {("inverse", 5.0): "yes", ("inverse", 40.0): "no", ("hou", 5.0): "no", ("hou", 40.0): "no"}
+
+
+def test_sweep_rejects_an_unknown_reading(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["mfac-phi0", "--phi0=5", "--readings", "nope", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "--readings" in err and "inverse" in err
 
 
 def test_run_command_example2_mfac(tmp_path: Path) -> None:

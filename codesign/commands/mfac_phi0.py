@@ -180,7 +180,8 @@ def plot_sweep(rows: Sequence[dict[str, Any]], path: Path, title: str) -> None:
         of = [r for r in rows if r["reading"] == reading]
         phi = np.array([r["phi0"] for r in of])
         ax.semilogy(phi, [r["final_abs_y"] for r in of], "o-", ms=3, color=f"C{j}", label=f"{reading}: final |y|")
-        ax.semilogy(phi, [r["max_abs_y"] for r in of], "s--", ms=3, color=f"C{j}", alpha=0.6, label=f"{reading}: max |y|")
+        ax.semilogy(phi, [r["max_abs_y"] for r in of], "s--", ms=3, color=f"C{j}", alpha=0.6,
+                    label=f"{reading}: max |y|")
         div = [r["phi0"] for r in of if r["diverged"] == "yes"]
         ax.plot(div, [1e-6] * len(div), "x", color=f"C{j}", label=f"{reading}: diverged")
     ax.axvline(40, color="0.5", ls=":", label="paper: φ̂(0) = 40")
@@ -198,12 +199,12 @@ def main(args: argparse.Namespace) -> int:
     from codesign.results import atomic_dir, check_out, provenance, write_json, write_text_atomic
 
     values = parse_range(args.phi0)
+    readings = parse_readings(args.readings)
     if not values:
         raise ConfigError("--phi0", "expected at least one value")
     out = args.out or Path("runs") / f"{Path(str(args.study)).stem}-phi0"
     check_out(out, force=args.force)  # before the runs
-    progress(f"[{args.study}] mfac for {len(values)} values of φ̂(0) …")
-    readings = parse_readings(args.readings)
+    progress(f"[{args.study}] mfac ({', '.join(readings)}) for {len(values)} values of φ̂(0) …")
     rows = [row for reading in readings for row in sweep(args.study, args.overrides, values, reading)]
     title = f"{args.study}: data-driven SMC (mfac) against φ̂(0)"
     with atomic_dir(out, force=args.force) as tmp:
