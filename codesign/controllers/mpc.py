@@ -1,0 +1,205 @@
+"""``mpc``: linear MPC on the nominal model, one QP per step (not in the paper).
+
+At each step, with the measured ``x(k)`` and the nominal prediction ``x̂(i+1) = A x̂(i) + B û(i)``,
+``x̂(0) = x(k)``::
+
+    min over û(0…H−1)   Σ_{i<H} x̂(i)'Q x̂(i) + û(i)'R û(i) + x̂(H)' P_f x̂(H)
+    subject to          u_min ≤ û(i) ≤ u_max                 (when given)
+
+and ``u(k) = û(0)``. Condensed: ``x̂ = Φ x(k) + Γ U``, so the QP is ``½ U'HU + (F x(k))'U`` with
+``H = 2(Γ'Q̄Γ + R̄)`` and ``F = 2Γ'Q̄Φ`` built once; a step only changes the linear term. The
+QP is one CasADi ``conic`` (``qpsol``: OSQP or qpOASES, both in CasADi), created once and
+warm-started with the previous plan shifted by one step (and, for OSQP, its multipliers).
+
+``terminal = "dare"`` (default) takes ``P_f`` from the DARE: without bounds the MPC is then
+the infinite-horizon LQR, ``u = −K x``; ``terminal = "Q"`` takes ``P_f = Q``: the
+finite-horizon LQR of the Riccati recursion. tests/test_lqr_mpc.py checks both, and a bounded
+step against an independently formulated QP (cvxpy, states as variables).
+
+**Failures are data.** A QP the solver does not report solved is counted (``qp_failures``
+in metrics.json, ``qp_ok`` per step); the input is then the unconstrained minimiser
+``−H⁻¹F x(k)`` clipped into the bounds (exact without bounds). ``qp_us`` (solver wall time
+per step, µs) goes to the timing CSV.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from codesign.controllers.base import StepOutput, jsonable, register_controller
+from codesign.controllers.lqr import dare_gain, is_weight, weight_matrix
+from codesign.errors import ConfigError
+from codesign.params import int_at_least, one_of, param
+from codesign.plant import NominalModel
+from codesign.surface import gbar, resolve_surface
+
+__all__ = ["MPCConfig", "MPC", "condensed_qp", "MAX_HORIZON"]
+
+MAX_HORIZON = 1000  # the condensed Hessian is (H·nu)², built once in memory
+
+
+def _bound(v: Any) -> str | None:
+    return None if v is None else is_weight(v)
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    H: int = param(10, int_at_least(1), f"prediction horizon (steps, 1…{MAX_HORIZON})")
+    Q: Any = param(1.0, is_weight, "state weight: a number (q I), a list (diagonal) or a matrix; PSD")
+    R: Any = param(
+        0.01, is_weight, "input weight: a number (r I), a list (diagonal) or a matrix; PD (0.01: peak |u| "
+        "≈ IMSMC's on Example 1)"
+    )
+    terminal: str = param(
+        "dare", one_of("dare", "Q"), "terminal weight P_f: 'dare' (infinite-horizon LQR cost-to-go) or 'Q'"
+    )
+    u_min: Any = param(None, _bound, "lower input bound: a number or one per input (default: none)")
+    u_max: Any = param(None, _bound, "upper input bound: a number or one per input (default: none)")
+    qpsol: str = param("osqp", one_of("osqp", "qpoases"), "CasADi conic plugin for the QP")
+    G: Any = param(
+        "lmi", None, "surface of the reported s = Ḡx (not used by the law): 'lmi', 'paper', 'zero' or a matrix"
+    )
+    lmi_solver: str = param("SCS", one_of("SCS", "CLARABEL"), "cvxpy solver for G = 'lmi'")
+
+    def validate(self, prefix: str) -> None:
+        if self.H > MAX_HORIZON:
+            raise ConfigError(f"{prefix}.H", f"expected an integer <= {MAX_HORIZON}, got {self.H}")
+        if self.u_min is not None and self.u_max is not None:
+            lo, hi = np.broadcast_arrays(np.asarray(self.u_min, float), np.asarray(self.u_max, float))
+            if np.any(lo > hi):
+                raise ConfigError(
+                    f"{prefix}.u_min", f"expected u_min <= u_max (infeasible bounds), got {self.u_min} > {self.u_max}"
+                )
+
+
+def condensed_qp(
+    A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, Pf: np.ndarray, H: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The condensed MPC QP: ``cost = ½ U'HU + (F x0)'U + const`` for ``U = [û(0); …; û(H−1)]``.
+
+    Parameters
+    ----------
+    A, B
+        The prediction model.
+    Q, R, Pf
+        Stage and terminal weights.
+    H
+        The horizon.
+
+    Returns
+    -------
+    tuple of ndarray
+        ``(Hessian, F)``.
+    """
+    nx, nu = B.shape
+    Phi = np.vstack([np.linalg.matrix_power(A, i) for i in range(1, H + 1)])  # x̂(1…H)
+    Gam = np.zeros((H * nx, H * nu))
+    for i in range(H):
+        for j in range(i + 1):
+            Gam[i * nx:(i + 1) * nx, j * nu:(j + 1) * nu] = np.linalg.matrix_power(A, i - j) @ B
+    Qbar = np.kron(np.eye(H), Q)
+    Qbar[-nx:, -nx:] = Pf
+    Rbar = np.kron(np.eye(H), R)
+    Hess = 2 * (Gam.T @ Qbar @ Gam + Rbar)
+    return (Hess + Hess.T) / 2, 2 * Gam.T @ Qbar @ Phi
+
+
+class MPC:
+    name = "mpc"
+    columns = ("qp_ok", "qp_iter", "qp_us")
+
+    def __init__(self, config: MPCConfig, model: NominalModel) -> None:
+        self.config = config
+        nx, nu, H = model.nx, model.nu, config.H
+        self.Q = weight_matrix(config.Q, nx, "mpc.Q", definite=False)
+        self.R = weight_matrix(config.R, nu, "mpc.R", definite=True)
+        P, self.K_lqr = dare_gain(model.A, model.B, self.Q, self.R, "mpc")
+        self.Pf = P if config.terminal == "dare" else self.Q
+        self.Hess, self.F = condensed_qp(model.A, model.B, self.Q, self.R, self.Pf, H)
+        self.lo, self.hi = (self._bounds(v, nu, name, s) for v, name, s in
+                            ((config.u_min, "u_min", -np.inf), (config.u_max, "u_max", np.inf)))
+        if np.any(self.lo > self.hi):
+            raise ConfigError("mpc.u_min", "expected u_min <= u_max (infeasible bounds)")
+        opts: dict[str, Any] = {"error_on_fail": False}
+        if config.qpsol == "osqp":
+            opts |= {"osqp": {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-10, "polish": False,
+                              "max_iter": 20000},
+                     "warm_start_primal": True, "warm_start_dual": True}
+        else:
+            opts |= {"printLevel": "none"}
+        n = H * nu
+        self.solver = ca.conic("mpc", config.qpsol, {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity(0, n)}, opts)
+        self._h = ca.DM(self.Hess)
+        self._lbx, self._ubx = np.tile(self.lo, H), np.tile(self.hi, H)
+        self.G = resolve_surface(model, config.G, "mpc.G", solver=config.lmi_solver)
+        self.Gbar = gbar(self.G, model.rf.T)
+        self.nu = nu
+        self.reset(np.zeros(nx))
+
+    @staticmethod
+    def _bounds(v: Any, nu: int, name: str, default: float) -> np.ndarray:
+        if v is None:
+            return np.full(nu, default)
+        arr = np.asarray(v, dtype=float).ravel()
+        if arr.size not in (1, nu):
+            raise ConfigError(f"mpc.{name}", f"expected a number or {nu} values, got {arr.size}")
+        return np.broadcast_to(arr, (nu,)).copy()
+
+    def reset(self, x0: np.ndarray) -> None:
+        self._plan: np.ndarray | None = None
+        self._lam: np.ndarray | None = None
+        self.failures = 0
+
+    def _warm(self) -> dict[str, Any]:
+        if self._plan is None:
+            return {}
+        nu = self.nu
+        shifted = np.concatenate([self._plan[nu:], self._plan[-nu:]])
+        warm: dict[str, Any] = {"x0": ca.DM(shifted)}
+        if self._lam is not None:
+            warm["lam_x0"] = ca.DM(np.concatenate([self._lam[nu:], self._lam[-nu:]]))
+        return warm
+
+    def step(self, k: int, x: np.ndarray) -> StepOutput:
+        g = self.F @ x
+        t0 = time.perf_counter()
+        sol = self.solver(h=self._h, g=ca.DM(g), lbx=ca.DM(self._lbx), ubx=ca.DM(self._ubx), **self._warm())
+        us = (time.perf_counter() - t0) * 1e6
+        stats = self.solver.stats()
+        ok = bool(stats.get("success", False))
+        U = np.asarray(sol["x"], dtype=float).ravel()
+        if ok and np.all(np.isfinite(U)):
+            self._plan, self._lam = U, np.asarray(sol["lam_x"], dtype=float).ravel()
+            u = U[: self.nu]
+        else:  # documented fallback: the unconstrained minimiser, clipped
+            self.failures += 1
+            ok = False
+            self._plan = self._lam = None
+            u = np.clip(np.linalg.solve(self.Hess, -g)[: self.nu], self.lo, self.hi)
+        u = np.clip(u, self.lo, self.hi)  # solver tolerance must not leave the bounds
+        extra = {"qp_ok": int(ok), "qp_iter": int(stats.get("iter_count", 0) or 0), "qp_us": us}
+        return StepOutput(u=u, s=self.Gbar @ x, extra=extra)
+
+    def params(self) -> dict[str, Any]:
+        return jsonable({**vars(self.config), "Q": self.Q, "R": self.R, "P_f": self.Pf, "G": self.G})
+
+    def summary(self) -> dict[str, Any]:
+        return {"qp_failures": self.failures}
+
+
+@register_controller(
+    "mpc",
+    MPCConfig,
+    "linear MPC on the nominal model: one condensed QP per step (CasADi conic, OSQP/qpOASES), "
+    "warm-started, optional input bounds (not in the paper; a practitioner's baseline)",
+    "Standard: finite-horizon quadratic cost, terminal weight from the DARE; tested against the "
+    "Riccati recursion and an independent cvxpy formulation",
+)
+def _make(config: MPCConfig, model: NominalModel, context: Mapping[str, Any]) -> MPC:
+    return MPC(config, model)

@@ -1,0 +1,162 @@
+"""lqr and mpc: checked against python-control's dlqr, the finite-horizon Riccati recursion and
+an independently formulated QP (cvxpy, states as variables); bad input names its field."""
+
+from __future__ import annotations
+
+import control
+import cvxpy as cp
+import numpy as np
+import pytest
+from conftest import PAPER_X0, paper_plant, random_plant
+
+from codesign.cli import main
+from codesign.controllers.base import make_controller
+from codesign.errors import ConfigError
+from codesign.plant import NominalModel, regular_form
+from codesign.simulate import simulate
+
+
+def _riccati_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, Pf: np.ndarray, H: int) -> np.ndarray:
+    """The first gain of the finite-horizon LQR, by the backward Riccati recursion."""
+    P = Pf
+    K = np.zeros((B.shape[1], A.shape[0]))
+    for _ in range(H):
+        K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+        P = Q + A.T @ P @ (A - B @ K)
+    return K
+
+
+def test_lqr_gain_equals_python_control_dlqr() -> None:
+    model = paper_plant().nominal()
+    for Q, R in ((1.0, 0.01), ([1.0, 2.0, 3.0], 0.5), (np.diag([2.0, 0.0, 1.0]).tolist(), 1.0)):
+        ctrl = make_controller("lqr", {"Q": Q, "R": R, "G": "paper"}, model)
+        K, _, _ = control.dlqr(model.A, model.B, ctrl.Q, ctrl.R)
+        np.testing.assert_allclose(ctrl.K, K, rtol=1e-8, atol=1e-10)
+
+
+def test_lqr_on_random_plants_matches_dlqr(rng: np.random.Generator) -> None:
+    for nu in (1, 2):
+        p = random_plant(rng, nx=4, nu=nu)
+        ctrl = make_controller("lqr", {"G": "zero", "R": 0.3}, p.nominal())
+        K, _, _ = control.dlqr(p.A, p.B, np.eye(4), 0.3 * np.eye(nu))
+        np.testing.assert_allclose(ctrl.K, K, rtol=1e-7, atol=1e-9)
+
+
+@pytest.mark.parametrize("terminal", ["dare", "Q"])
+@pytest.mark.parametrize("H", [1, 3, 12])
+def test_unconstrained_mpc_is_the_riccati_gain(terminal: str, H: int) -> None:
+    model = paper_plant().nominal()
+    ctrl = make_controller("mpc", {"H": H, "terminal": terminal, "G": "paper"}, model)
+    Pf = ctrl.Pf if terminal == "dare" else ctrl.Q
+    K = _riccati_gain(model.A, model.B, ctrl.Q, ctrl.R, Pf, H)
+    if terminal == "dare":  # the DARE is a fixed point of the recursion: every horizon is LQR
+        Klqr, _, _ = control.dlqr(model.A, model.B, ctrl.Q, ctrl.R)
+        np.testing.assert_allclose(K, Klqr, rtol=1e-8)
+    rng = np.random.default_rng(H)
+    for _ in range(4):
+        x = rng.normal(size=3) * 3
+        u = ctrl.step(0, x).u
+        np.testing.assert_allclose(u, -K @ x, rtol=1e-6, atol=1e-7)
+
+
+def _independent_qp(A, B, Q, R, Pf, H, x0, lo, hi) -> float:  # noqa: ANN001
+    X = cp.Variable((A.shape[0], H + 1))
+    U = cp.Variable((B.shape[1], H))
+    cost = sum(cp.quad_form(X[:, i], Q) + cp.quad_form(U[:, i], R) for i in range(H)) + cp.quad_form(X[:, H], Pf)
+    cons = [X[:, 0] == x0] + [X[:, i + 1] == A @ X[:, i] + B @ U[:, i] for i in range(H)]
+    cons += [U >= lo, U <= hi]  # noqa: SIM300
+    cp.Problem(cp.Minimize(cost), cons).solve(solver=cp.CLARABEL)
+    return float(U.value[0, 0])
+
+
+@pytest.mark.parametrize("qpsol", ["osqp", "qpoases"])
+def test_bounded_step_against_an_independent_qp(qpsol: str) -> None:
+    model = paper_plant().nominal()
+    params = {"H": 8, "u_min": -3.0, "u_max": 2.0, "qpsol": qpsol, "G": "paper"}
+    ctrl = make_controller("mpc", params, model)
+    for x in (PAPER_X0, np.array([2.0, -1.0, 4.0]), np.array([0.1, 0.0, -0.05])):
+        want = _independent_qp(model.A, model.B, ctrl.Q, ctrl.R, ctrl.Pf, 8, x, -3.0, 2.0)
+        got = ctrl.step(0, x).u[0]
+        assert got == pytest.approx(want, abs=1e-5)
+        assert -3.0 <= got <= 2.0
+
+
+def test_mpc_respects_bounds_and_is_warm_started_in_closed_loop() -> None:
+    plant = paper_plant()
+    ctrl = make_controller("mpc", {"u_min": -5.0, "u_max": 5.0, "G": "paper"}, plant.nominal())
+    tr = simulate(plant, ctrl, PAPER_X0, 60)
+    assert tr.status == "ok" and np.abs(tr.u).max() <= 5.0 + 1e-12
+    assert np.abs(tr.u).max() == pytest.approx(5.0)  # the bound is active at the start
+    assert all(ok == 1 for ok in tr.extra["qp_ok"]) and tr.summary["qp_failures"] == 0
+    # warm start: once the plan is settled OSQP needs fewer iterations than from a cold start
+    cold = make_controller("mpc", {"u_min": -5.0, "u_max": 5.0, "G": "paper"}, plant.nominal())
+    assert tr.extra["qp_iter"][40] <= cold.step(0, tr.x[40]).extra["qp_iter"]
+
+
+def _model(A: np.ndarray, B: np.ndarray) -> NominalModel:
+    n = A.shape[0]
+    return NominalModel(A=A, B=B, D=np.zeros((n, 1)), E=np.zeros((1, n)), rf=regular_form(B))
+
+
+@pytest.mark.parametrize("name", ["lqr", "mpc"])
+@pytest.mark.parametrize(
+    ("params", "field"),
+    [
+        ({"Q": -1.0}, "Q"),
+        ({"Q": [[1.0, 2.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]}, "Q"),  # not symmetric
+        ({"R": 0.0}, "R"),
+        ({"R": -2.0}, "R"),
+        ({"Q": [1.0, 2.0]}, "Q"),  # wrong size
+        ({"Q": "big"}, "Q"),
+    ],
+)
+def test_bad_weights_name_the_field(name: str, params: dict, field: str) -> None:
+    with pytest.raises(ConfigError) as exc:
+        make_controller(name, {**params, "G": "paper"}, paper_plant().nominal())
+    assert exc.value.field == f"{name}.{field}"
+
+
+@pytest.mark.parametrize(
+    ("params", "field"),
+    [({"H": 0}, "mpc.H"), ({"u_min": 2.0, "u_max": 1.0}, "mpc.u_min"), ({"qpsol": "gurobi"}, "mpc.qpsol")],
+)
+def test_bad_mpc_parameters_name_the_field(params: dict, field: str) -> None:
+    with pytest.raises(ConfigError) as exc:
+        make_controller("mpc", {**params, "G": "paper"}, paper_plant().nominal())
+    assert exc.value.field == field
+
+
+@pytest.mark.parametrize("name", ["lqr", "mpc"])
+def test_non_stabilisable_model_is_refused(name: str) -> None:
+    A = np.diag([1.5, 0.5])  # the unstable mode is not reached by B
+    B = np.array([[0.0], [1.0]])
+    with pytest.raises(ConfigError) as exc:
+        make_controller(name, {"G": "zero"}, _model(A, B))
+    assert exc.value.field == "plant" and "stabilisable" in str(exc.value)
+    # the same unreachable mode, stable: stabilisable, accepted
+    make_controller(name, {"G": "zero"}, _model(np.diag([0.9, 0.5]), B))
+
+
+@pytest.mark.parametrize("name", ["lqr", "mpc"])
+def test_undetectable_weight_is_refused(name: str) -> None:
+    A = np.diag([1.0, 0.5])  # a mode on the unit circle that Q does not see
+    B = np.array([[1.0], [1.0]])
+    with pytest.raises(ConfigError) as exc:
+        make_controller(name, {"G": "zero", "Q": [0.0, 1.0]}, _model(A, B))
+    assert exc.value.field == f"{name}.Q"
+
+
+def test_cli_bad_input_is_one_line(tmp_path, capsys) -> None:  # noqa: ANN001
+    argv = ["run", "example1-case1", "--controllers", "mpc", "--set", "mpc.u_min=3", "--set", "mpc.u_max=1",
+            "--out", str(tmp_path / "o"), "--no-plot"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("codesign: error: mpc.u_min:") and "\n" not in err
+
+
+def test_cli_runs_lqr_and_mpc_with_the_paper_controllers(tmp_path) -> None:  # noqa: ANN001
+    out = tmp_path / "run"
+    assert main(["run", "example1-case1", "--controllers", "lqr,mpc,robust", "--out", str(out), "--no-plot"]) == 0
+    for name in ("lqr", "mpc", "robust"):
+        assert (out / f"{name}.csv").is_file()
+    assert (out / "mpc.timing.csv").is_file()
