@@ -2,7 +2,7 @@
 
 ``codesign reproduce`` (and each ``paper_figures/figN.py`` on its own) runs the built-in
 studies with the methods each figure shows and writes, into one output folder:
-``figN.pdf/png``, ``summary.md``/``summary.csv``, one sub-folder per study with its CSVs,
+``figN.pdf/png`` (the sheet) and ``figNa.pdf/png`` … (each subfigure), ``summary.md``/``summary.csv``, one sub-folder per study with its CSVs,
 ``metrics.json`` and resolved ``study.toml``, and ``provenance.json``.
 """
 
@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from codesign.figures import plot_panels
+from codesign.figures import plot_panels, plot_subfigures
 from codesign.results import atomic_dir, provenance, write_json, write_run
 from codesign.runner import ControllerRun, run_study
 from codesign.study import Study, load_study
@@ -133,6 +133,7 @@ def reproduce(
                 progress(f"plotting {n}")
             plot_panels(runs, spec.panels, study.plant.disturbance, [tmp / f"{n}.pdf", tmp / f"{n}.png"],
                         title=spec.title, output=study.output, ncols=spec.ncols)
+            plot_subfigures(runs, spec.panels, study.plant.disturbance, tmp / n, output=study.output)
         (tmp / "summary.md").write_text(summary_markdown(rows), encoding="utf-8")
         (tmp / "summary.csv").write_text(summary_csv(rows), encoding="utf-8")
         if extra is not None:
