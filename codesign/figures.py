@@ -211,8 +211,7 @@ def _inset(ax: plt.Axes, runs: Mapping[str, Columns], panel: str, styles: Mappin
         ins.plot(np.arange(v.size), v, **(st | {"lw": 0.7}))
     ins.set_xlim(*xlim)
     ins.set_title("full range", fontsize=5, pad=1.5)
-    ins.tick_params(labelsize=5, length=1.5, pad=1)
-    ins.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(3))
+    ins.tick_params(labelsize=5, length=1.5, pad=1, labelbottom=False)  # k: as the main axis
     ins.yaxis.set_major_locator(matplotlib.ticker.MaxNLocator(3))
     ins.set_facecolor("white")
 
@@ -284,7 +283,7 @@ def plot_panels(
     cols = {n: run_columns(r, output) for n, r in runs.items()}
     ncols = max(1, min(ncols, len(panels)))
     nrows = -(-len(panels) // ncols)
-    fig = plt.figure(figsize=(PAGE_WIDTH, PANEL_HEIGHT * nrows + 0.35 + (0.25 if title else 0)))
+    fig = plt.figure(figsize=(PAGE_WIDTH, PANEL_HEIGHT * nrows + 0.3 + (0.2 if title else 0)), layout="constrained")
     grid = fig.add_gridspec(nrows, 2 * ncols)
     for i, panel in enumerate(panels):
         row, col = divmod(i, ncols)
@@ -295,10 +294,9 @@ def plot_panels(
         draw_panel(ax, cols, panel, windows, xlim, zoom,
                    title=f"({_letter(i)}) {_TITLE[kind]} {_YLABEL[kind] % panel[1:]}")
     handles, labels = fig.axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=len(labels), frameon=False, bbox_to_anchor=(0.5, 0.0))
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), frameon=False)
     if title:
         fig.suptitle(title, fontsize=9)
-    fig.tight_layout(rect=(0, 0.35 / fig.get_figheight(), 1, 1 - (0.25 / fig.get_figheight() if title else 0)))
     save(fig, path)
 
 
@@ -332,11 +330,10 @@ def plot_subfigures(
     cols = {n: run_columns(r, output) for n, r in runs.items()}
     written = []
     for i, panel in enumerate(panels):
-        fig, ax = plt.subplots(figsize=(COLUMN_WIDTH, PANEL_HEIGHT + 0.3))
+        fig, ax = plt.subplots(figsize=(COLUMN_WIDTH, PANEL_HEIGHT + 0.3), layout="constrained")
         draw_panel(ax, cols, panel, windows, xlim, zoom, title="")
         ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=3, frameon=False, fontsize=6,
                   handlelength=2.5, columnspacing=1.0)
-        fig.tight_layout(pad=0.3)
         paths = [Path(f"{stem}{_letter(i)}.{ext}") for ext in formats]
         save(fig, paths)
         written += paths

@@ -2,7 +2,8 @@
 
 ``codesign reproduce`` (and each ``paper_figures/figN.py`` on its own) runs the built-in
 studies with the methods each figure shows and writes, into one output folder:
-``figN.pdf/png`` (the sheet) and ``figNa.pdf/png`` … (each subfigure), ``summary.md``/``summary.csv``, one sub-folder per study with its CSVs,
+``figN.pdf/png`` (the sheet) and ``figNa.pdf/png`` … (each subfigure),
+``summary.md``/``summary.csv``, one sub-folder per study with its CSVs,
 ``metrics.json`` and resolved ``study.toml``, and ``provenance.json``.
 """
 

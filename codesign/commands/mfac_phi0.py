@@ -173,7 +173,7 @@ def table_md(rows: Sequence[dict[str, Any]], title: str) -> str:
 
 
 def plot_sweep(rows: Sequence[dict[str, Any]], path: Path, title: str) -> None:
-    from codesign.figures import plt
+    from codesign.figures import DPI, plt
 
     fig, ax = plt.subplots(figsize=(6.4, 3.6))
     for j, reading in enumerate(dict.fromkeys(r["reading"] for r in rows)):
@@ -191,7 +191,7 @@ def plot_sweep(rows: Sequence[dict[str, Any]], path: Path, title: str) -> None:
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=150, metadata={"Software": None})
+    fig.savefig(path, dpi=DPI, metadata={"Software": None})
     plt.close(fig)
 
 

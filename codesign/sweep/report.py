@@ -237,6 +237,9 @@ def plot_robustness(cells: Sequence[Cell], path: Path, title: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from codesign.figures import DPI
+    from codesign.styles import style_for
+
     by_method: dict[str, list[Cell]] = defaultdict(list)
     for c in cells:
         by_method[c.method].append(c)
@@ -247,12 +250,12 @@ def plot_robustness(cells: Sequence[Cell], path: Path, title: str) -> None:
         ax.set_xlabel("Δ (‖Δ‖₂ for matrix draws)")
     for m, cs in by_method.items():
         d = np.array([c.delta for c in cs])
-        (line,) = a1.plot(d, [c.success_rate for c in cs], marker=".", label=m)
+        (line,) = a1.plot(d, [c.success_rate for c in cs], marker=".", label=m, **style_for(m))
         med = np.array([np.nan if c.settling_median is None else c.settling_median for c in cs])
         p10 = np.array([np.nan if c.settling_p10 is None else c.settling_p10 for c in cs])
         p90 = np.array([np.nan if c.settling_p90 is None else c.settling_p90 for c in cs])
         a2.fill_between(d, p10, p90, color=line.get_color(), alpha=0.25, linewidth=0)
-        a2.plot(d, med, color=line.get_color(), label=f"{m} (median, p10–p90)")
+        a2.plot(d, med, label=f"{m} (median, p10–p90)", **style_for(m))
     a1.set_ylabel("success rate (ok and settled)")
     a1.set_ylim(-0.03, 1.03)
     a1.set_title("Success rate")
@@ -265,7 +268,7 @@ def plot_robustness(cells: Sequence[Cell], path: Path, title: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")  # a reader never sees half a PNG
     try:
-        fig.savefig(tmp, format="png", dpi=130, metadata={"Software": None})
+        fig.savefig(tmp, format="png", dpi=DPI, metadata={"Software": None})
         os.replace(tmp, path)
     finally:
         plt.close(fig)
