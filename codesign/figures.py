@@ -33,7 +33,7 @@ import numpy as np  # noqa: E402
 
 from codesign.plant import DisturbanceWindow  # noqa: E402
 from codesign.runner import ControllerRun  # noqa: E402
-from codesign.styles import FOCUS, LABELS, controller_kind, label_for, style_for  # noqa: E402
+from codesign.styles import FOCUS, LABELS, controller_kind, label_for, styles_for  # noqa: E402
 
 __all__ = [
     "plot_panels", "plot_subfigures", "draw_panel", "run_columns", "shade_windows", "save",
@@ -101,16 +101,6 @@ def _range(values: Sequence[np.ndarray]) -> tuple[float, float] | None:
     return float(min(v.min() for v in finite)), float(max(v.max() for v in finite))
 
 
-def _styles(names: Sequence[str]) -> dict[str, dict[str, Any]]:
-    seen: dict[str, int] = {}
-    out = {}
-    for n in names:
-        kind = controller_kind(n)
-        out[n] = style_for(n, seen.get(kind, 0))
-        seen[kind] = seen.get(kind, 0) + 1
-    return out
-
-
 def draw_panel(
     ax: plt.Axes,
     runs: Mapping[str, Columns],
@@ -146,7 +136,7 @@ def draw_panel(
         Whether the panel was zoomed (some curve is clipped; the inset shows it).
     """
     shade_windows(ax, windows)
-    styles = _styles(list(runs))
+    styles = styles_for(list(runs))
     for name, cols in runs.items():
         v = cols[panel]
         ax.plot(np.arange(v.size), v, label=label_for(name), **styles[name])

@@ -15,7 +15,7 @@ import re
 import zlib
 from typing import Any
 
-__all__ = ["KIND_STYLE", "LABELS", "FOCUS", "controller_kind", "label_for", "style_for"]
+__all__ = ["KIND_STYLE", "LABELS", "FOCUS", "controller_kind", "label_for", "style_for", "styles_for"]
 
 #: kind → matplotlib line properties; the order is the legend order
 KIND_STYLE: dict[str, dict[str, Any]] = {
@@ -46,7 +46,8 @@ _MARKERS = ("o", "s", "^", "v", "D", "x")
 
 def controller_kind(name: str) -> str:
     """The kind of a run name: the longest known kind that is the name or its prefix before
-    ``-``, ``_``, ``.``, ``@`` or ``:``; else the name's own prefix before such a separator.
+    ``-``, ``_``, ``.``, ``@``, ``:``, ``[`` or a space (``robust[mu0=0.2]`` is robust); else
+    the name's own prefix before such a separator.
 
     Parameters
     ----------
@@ -59,9 +60,9 @@ def controller_kind(name: str) -> str:
         ``imsmc`` for ``imsmc-ipopt``; ``robust`` for ``robust``.
     """
     for kind in sorted(KIND_STYLE, key=len, reverse=True):
-        if name == kind or re.match(rf"{re.escape(kind)}[-_.@:]", name):
+        if name == kind or re.match(rf"{re.escape(kind)}[-_.@:\[ ]", name):
             return kind
-    return re.split(r"[-_.@:]", name, maxsplit=1)[0] or name
+    return re.split(r"[-_.@:\[ ]", name, maxsplit=1)[0] or name
 
 
 def label_for(name: str) -> str:
@@ -79,7 +80,9 @@ def label_for(name: str) -> str:
     """
     kind = controller_kind(name)
     base = LABELS.get(kind, kind)
-    rest = name[len(kind):].lstrip("-_.@:")
+    rest = name[len(kind):].lstrip("-_.@: ")
+    if rest.startswith("[") and rest.endswith("]"):
+        rest = rest[1:-1]
     return f"{base} ({rest})" if rest else base
 
 
@@ -110,3 +113,26 @@ def style_for(name: str, variant: int = 0) -> dict[str, Any]:
         style |= {"marker": _MARKERS[(variant - 1) % len(_MARKERS)], "markevery": 0.1, "ms": 3.5,
                   "fillstyle": "none"}
     return style
+
+
+def styles_for(names: list[str]) -> dict[str, dict[str, Any]]:
+    """:func:`style_for` of each name in one figure: the second, third … run of a kind get
+    markers.
+
+    Parameters
+    ----------
+    names
+        The run names in drawing order.
+
+    Returns
+    -------
+    dict
+        Name → line properties.
+    """
+    seen: dict[str, int] = {}
+    out = {}
+    for n in names:
+        kind = controller_kind(n)
+        out[n] = style_for(n, seen.get(kind, 0))
+        seen[kind] = seen.get(kind, 0) + 1
+    return out

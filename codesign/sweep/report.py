@@ -238,11 +238,12 @@ def plot_robustness(cells: Sequence[Cell], path: Path, title: str) -> None:
     import matplotlib.pyplot as plt
 
     from codesign.figures import DPI
-    from codesign.styles import style_for
+    from codesign.styles import styles_for
 
     by_method: dict[str, list[Cell]] = defaultdict(list)
     for c in cells:
         by_method[c.method].append(c)
+    styles = styles_for(list(by_method))
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
     for ax in (a1, a2):
         ax.axvspan(-1, 1, color="0.9", label="ΔᵀΔ ≤ I (paper)")
@@ -250,12 +251,12 @@ def plot_robustness(cells: Sequence[Cell], path: Path, title: str) -> None:
         ax.set_xlabel("Δ (‖Δ‖₂ for matrix draws)")
     for m, cs in by_method.items():
         d = np.array([c.delta for c in cs])
-        (line,) = a1.plot(d, [c.success_rate for c in cs], marker=".", label=m, **style_for(m))
+        (line,) = a1.plot(d, [c.success_rate for c in cs], marker=".", label=m, **styles[m])
         med = np.array([np.nan if c.settling_median is None else c.settling_median for c in cs])
         p10 = np.array([np.nan if c.settling_p10 is None else c.settling_p10 for c in cs])
         p90 = np.array([np.nan if c.settling_p90 is None else c.settling_p90 for c in cs])
         a2.fill_between(d, p10, p90, color=line.get_color(), alpha=0.25, linewidth=0)
-        a2.plot(d, med, label=f"{m} (median, p10–p90)", **style_for(m))
+        a2.plot(d, med, label=f"{m} (median, p10–p90)", **styles[m])
     a1.set_ylabel("success rate (ok and settled)")
     a1.set_ylim(-0.03, 1.03)
     a1.set_title("Success rate")
