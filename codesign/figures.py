@@ -44,7 +44,7 @@ DPI = 300
 COLUMN_WIDTH = 3.5  # in
 PAGE_WIDTH = 7.0  # in
 PANEL_HEIGHT = 2.3  # in, one panel of a sheet or a column figure
-ZOOM = 3.0  # zoom when the full range is more than ZOOM times the focus methods' range
+ZOOM = 5.0  # zoom when the full range is more than ZOOM times the focus methods' range
 
 matplotlib.rcParams.update({
     "pdf.fonttype": 42, "ps.fonttype": 42, "savefig.dpi": DPI, "font.size": 8, "axes.titlesize": 8,
