@@ -239,7 +239,7 @@ def _measure_faster_y(runs: RunCache) -> dict[str, Any]:
 
 
 def _measure_adaptive_speed(runs: RunCache) -> dict[str, Any]:
-    tuned = runs.get(CASE1, "adaptive", ("adaptive.Tp1=0.06",))
+    tuned = runs.get(CASE1, "adaptive", ('adaptive.reading="leakage"', "adaptive.Tp1=0.06"))  # δ0·Tp1 by hand
     return {
         "adaptive_settling": runs.get(CASE1, "adaptive").metrics["settling_step"],
         "robust_settling": runs.get(CASE1, "robust").metrics["settling_step"],

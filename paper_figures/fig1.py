@@ -1,4 +1,4 @@
-"""Figure 1 of the paper, on its own: `python paper_figures/fig1.py [--out DIR]`."""
+"""Figure 1 of the paper, on its own (the sheet and each subfigure): `python paper_figures/fig1.py [--out DIR]`."""
 
 import sys
 

@@ -1,4 +1,4 @@
-"""Figure 2 of the paper, on its own: `python paper_figures/fig2.py [--out DIR]`."""
+"""Figure 2 of the paper, on its own (the sheet and each subfigure): `python paper_figures/fig2.py [--out DIR]`."""
 
 import sys
 

@@ -1,4 +1,4 @@
-"""Figure 3 of the paper, on its own: `python paper_figures/fig3.py [--out DIR]`."""
+"""Figure 3 of the paper, on its own (the sheet and each subfigure): `python paper_figures/fig3.py [--out DIR]`."""
 
 import sys
 

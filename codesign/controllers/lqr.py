@@ -47,7 +47,7 @@ def is_weight(v: Any) -> str | None:
     return None
 
 
-def weight_matrix(value: Any, n: int, field: str, definite: bool) -> np.ndarray:
+def weight_matrix(value: Any, n: int | None, field: str, definite: bool) -> np.ndarray:
     """An ``n × n`` weight from a scalar (``q I``), a list (diagonal) or a matrix, checked to be
     symmetric and positive definite (``definite``) or semidefinite.
 
@@ -56,7 +56,7 @@ def weight_matrix(value: Any, n: int, field: str, definite: bool) -> np.ndarray:
     value
         The parameter value.
     n
-        The dimension.
+        The dimension, or ``None`` to check definiteness alone (before the model is known).
     field
         The field to name in an error (``lqr.Q``).
     definite
@@ -68,9 +68,11 @@ def weight_matrix(value: Any, n: int, field: str, definite: bool) -> np.ndarray:
         The symmetric ``n × n`` matrix.
     """
     arr = np.asarray(value, dtype=float)
-    M = arr * np.eye(n) if arr.ndim == 0 else np.diag(arr) if arr.ndim == 1 else arr
-    if M.shape != (n, n):
+    M = arr * np.eye(n or 1) if arr.ndim == 0 else np.diag(arr) if arr.ndim == 1 else arr
+    if n is not None and M.shape != (n, n):
         raise ConfigError(field, f"expected a scalar, {n} diagonal entries or a {n}x{n} matrix, got shape {arr.shape}")
+    if M.shape[0] != M.shape[1]:
+        raise ConfigError(field, f"expected a square matrix, got shape {arr.shape}")
     scale = max(1.0, float(np.abs(M).max()))
     if not np.allclose(M, M.T, atol=TOL * scale):
         raise ConfigError(field, "expected a symmetric matrix")
@@ -148,6 +150,10 @@ class LQRConfig:
         "lmi", None, "surface of the reported s = Ḡx (not used by the law): 'lmi', 'paper', 'zero' or a matrix"
     )
     lmi_solver: str = param("SCS", one_of("SCS", "CLARABEL"), "cvxpy solver for G = 'lmi'")
+
+    def validate(self, prefix: str) -> None:
+        weight_matrix(self.Q, None, f"{prefix}.Q", definite=False)  # when the study is built, before any run
+        weight_matrix(self.R, None, f"{prefix}.R", definite=True)
 
 
 class LQR:

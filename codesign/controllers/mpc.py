@@ -68,6 +68,8 @@ class MPCConfig:
     lmi_solver: str = param("SCS", one_of("SCS", "CLARABEL"), "cvxpy solver for G = 'lmi'")
 
     def validate(self, prefix: str) -> None:
+        weight_matrix(self.Q, None, f"{prefix}.Q", definite=False)  # when the study is built, before any run
+        weight_matrix(self.R, None, f"{prefix}.R", definite=True)
         if self.H > MAX_HORIZON:
             raise ConfigError(f"{prefix}.H", f"expected an integer <= {MAX_HORIZON}, got {self.H}")
         if self.u_min is not None and self.u_max is not None:
