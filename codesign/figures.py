@@ -88,7 +88,19 @@ def run_columns(run: ControllerRun | Columns, output: np.ndarray | None = None) 
 
 
 def shade_windows(ax: plt.Axes, windows: Sequence[DisturbanceWindow]) -> None:
-    """Shade each disturbance window ``start … stop`` (labelled once, for the legend)."""
+    """Shade each disturbance window ``start … stop`` (labelled once, for the legend).
+
+    Parameters
+    ----------
+    ax
+        The axes.
+    windows
+        The windows.
+
+    Returns
+    -------
+    None
+    """
     for i, w in enumerate(windows):
         ax.axvspan(w.start, w.stop, color="0.9", lw=0, zorder=0, label="disturbance f(k)" if i == 0 else None)
 

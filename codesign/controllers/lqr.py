@@ -37,7 +37,18 @@ TOL = 1e-9
 
 
 def is_weight(v: Any) -> str | None:
-    """The parameter check of a weight: a number, a list (diagonal) or a nested list."""
+    """The parameter check of a weight: a number, a list (diagonal) or a nested list.
+
+    Parameters
+    ----------
+    v
+        The value.
+
+    Returns
+    -------
+    str or None
+        What was expected, or ``None`` when the value is acceptable.
+    """
     try:
         arr = np.asarray(v, dtype=float)
     except (TypeError, ValueError):
@@ -141,6 +152,8 @@ def dare_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, field:
 
 @dataclass(frozen=True)
 class LQRConfig:
+    """Parameters of :class:`LQR` (``lqr.*`` in a study); weights checked when the study is built."""
+
     Q: Any = param(1.0, is_weight, "state weight: a number (q I), a list (diagonal) or a matrix; PSD")
     R: Any = param(
         0.01, is_weight, "input weight: a number (r I), a list (diagonal) or a matrix; PD (0.01: peak |u| "
@@ -157,6 +170,16 @@ class LQRConfig:
 
 
 class LQR:
+    """``u = −K x`` with the DARE gain on the nominal model.
+
+    Parameters
+    ----------
+    config
+        The validated parameters.
+    model
+        The nominal model (never Δ or f).
+    """
+
     name = "lqr"
     columns: tuple[str, ...] = ()
 

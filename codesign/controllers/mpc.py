@@ -50,6 +50,9 @@ def _bound(v: Any) -> str | None:
 
 @dataclass(frozen=True)
 class MPCConfig:
+    """Parameters of :class:`MPC` (``mpc.*`` in a study); weights and bounds checked when the
+    study is built."""
+
     H: int = param(10, int_at_least(1), f"prediction horizon (steps, 1…{MAX_HORIZON})")
     Q: Any = param(1.0, is_weight, "state weight: a number (q I), a list (diagonal) or a matrix; PSD")
     R: Any = param(
@@ -113,6 +116,16 @@ def condensed_qp(
 
 
 class MPC:
+    """Linear MPC on the nominal model: one warm-started condensed QP per step.
+
+    Parameters
+    ----------
+    config
+        The validated parameters.
+    model
+        The nominal model (never Δ or f).
+    """
+
     name = "mpc"
     columns = ("qp_ok", "qp_iter", "qp_us")
 
