@@ -175,7 +175,7 @@ def table_md(rows: Sequence[dict[str, Any]], title: str) -> str:
 def plot_sweep(rows: Sequence[dict[str, Any]], path: Path, title: str) -> None:
     from codesign.figures import DPI, plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    fig, ax = plt.subplots(figsize=(7.0, 3.2))
     for j, reading in enumerate(dict.fromkeys(r["reading"] for r in rows)):
         of = [r for r in rows if r["reading"] == reading]
         phi = np.array([r["phi0"] for r in of])
@@ -189,7 +189,7 @@ def plot_sweep(rows: Sequence[dict[str, Any]], path: Path, title: str) -> None:
     ax.set_ylabel("|y|")
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     fig.tight_layout()
     fig.savefig(path, dpi=DPI, metadata={"Software": None})
     plt.close(fig)
