@@ -407,7 +407,8 @@ def plot_ablation(
 ) -> None:
     """‖x(k)‖ in both cases (log scale) and the sweep's success rate against Δ, for the
     variants in ``runs``."""
-    from codesign.figures import plt, shade_windows
+    from codesign.figures import DPI, plt, shade_windows
+    from codesign.styles import KIND_STYLE
 
     variants = _present(runs)
 
@@ -417,7 +418,7 @@ def plot_ablation(
     def style(i: int, v: Variant) -> dict[str, Any]:
         # IMSMC wide and pale underneath: the variants equal to it are drawn on top of it
         if v.name == "imsmc":
-            return {"color": "C3", "lw": 5.0, "alpha": 0.35, "ls": "-"}
+            return {"color": KIND_STYLE["imsmc"]["color"], "lw": 5.0, "alpha": 0.35, "ls": "-"}
         return {"color": f"C{i}" if i != 3 else "k", "lw": 1.2, "ls": ["-", "--", "-.", ":"][i % 4]}
 
     for ax, case in zip(axes, CASES, strict=False):
@@ -454,7 +455,7 @@ def plot_ablation(
     fig.legend(handles, labels, loc="lower center", ncol=5, frameon=False, fontsize=8)
     fig.suptitle("Ablation: which IMSMC ingredient gives the speed-up")
     fig.tight_layout(rect=(0, 0.1, 1, 0.96))
-    fig.savefig(path, dpi=130, metadata={"Software": None})
+    fig.savefig(path, dpi=DPI, metadata={"Software": None})
     plt.close(fig)
 
 

@@ -209,10 +209,7 @@ def pivot_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
 def figure(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
     """Per case: log10 max ‖G‖ as a heat map (formulation × solver/init), settling step or
     'div' written in each cell."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from codesign.figures import DPI, plt  # the shared settings: TrueType fonts, 300 dpi
 
     cases = list(dict.fromkeys(r["case"] for r in rows))
     forms = list(dict.fromkeys(r["formulation"] for r in rows))
@@ -233,7 +230,7 @@ def figure(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
         ax.set_yticks(range(len(forms)), forms, fontsize=8)
         ax.set_title(f"{case}: log10 max ||G||, text = settling step", fontsize=9)
     fig.colorbar(im, ax=axes[0].tolist(), shrink=0.8)
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=DPI, metadata={"Software": None})
     plt.close(fig)
 
 
