@@ -118,7 +118,17 @@ def test_bad_weights_name_the_field(name: str, params: dict, field: str) -> None
 
 @pytest.mark.parametrize(
     ("params", "field"),
-    [({"H": 0}, "mpc.H"), ({"u_min": 2.0, "u_max": 1.0}, "mpc.u_min"), ({"qpsol": "gurobi"}, "mpc.qpsol")],
+    [
+        ({"H": 0}, "mpc.H"),
+        ({"H": 5000}, "mpc.H"),
+        ({"u_min": 2.0, "u_max": 1.0}, "mpc.u_min"),
+        ({"u_min": [0.0, 2.0], "u_max": [1.0, 1.0]}, "mpc.u_min"),
+        ({"u_min": [0.0, 1.0], "u_max": [1.0, 2.0, 3.0]}, "mpc.u_max"),
+        ({"u_min": [[1.0]]}, "mpc.u_min"),
+        ({"u_min": [1.0, 2.0]}, "mpc.u_min"),  # two bounds, one input
+        ({"u_max": "x"}, "mpc.u_max"),
+        ({"qpsol": "gurobi"}, "mpc.qpsol"),
+    ],
 )
 def test_bad_mpc_parameters_name_the_field(params: dict, field: str) -> None:
     with pytest.raises(ConfigError) as exc:

@@ -45,7 +45,12 @@ MAX_HORIZON = 1000  # the condensed Hessian is (H·nu)², built once in memory
 
 
 def _bound(v: Any) -> str | None:
-    return None if v is None else is_weight(v)
+    if v is None:
+        return None
+    problem = is_weight(v)
+    if problem is None and np.asarray(v, dtype=float).ndim > 1:
+        return "expected a number or a list of one per input"
+    return problem and "expected a finite number or a list of one per input"
 
 
 @dataclass(frozen=True)
@@ -76,7 +81,10 @@ class MPCConfig:
         if self.H > MAX_HORIZON:
             raise ConfigError(f"{prefix}.H", f"expected an integer <= {MAX_HORIZON}, got {self.H}")
         if self.u_min is not None and self.u_max is not None:
-            lo, hi = np.broadcast_arrays(np.asarray(self.u_min, float), np.asarray(self.u_max, float))
+            try:
+                lo, hi = np.broadcast_arrays(np.asarray(self.u_min, float), np.asarray(self.u_max, float))
+            except ValueError:
+                raise ConfigError(f"{prefix}.u_max", "expected as many values as u_min (or a number)") from None
             if np.any(lo > hi):
                 raise ConfigError(
                     f"{prefix}.u_min", f"expected u_min <= u_max (infeasible bounds), got {self.u_min} > {self.u_max}"
