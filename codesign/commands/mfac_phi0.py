@@ -37,20 +37,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_study_arguments(p, study_required=False)
     p.set_defaults(study="example2")
     p.add_argument("--phi0", default="1:60:60", help="values of φ̂(0): START:STOP:COUNT or a list (default 1:60:60)")
+    p.add_argument("--readings", default="all",
+                   help="comma-separated mfac readings to sweep, or 'all' (default; codesign controllers mfac)")
     p.add_argument("--out", type=Path, help="output folder (default: runs/<study>-phi0)")
     p.add_argument("--force", action="store_true", help="replace an existing folder that is not a codesign output")
 
 
 def main(args: argparse.Namespace) -> int:
-    from codesign.paper.phi0 import write_phi0
+    from codesign.paper.phi0 import parse_readings, write_phi0
     from codesign.results import check_out
 
+    readings = parse_readings(args.readings)
     values = parse_range(args.phi0)
     if not values:
         raise ConfigError("--phi0", "expected at least one value")
     out = args.out or Path("runs") / f"{Path(str(args.study)).stem}-phi0"
     check_out(out, force=args.force)  # before the runs
-    rows = write_phi0(args.study, args.overrides, values, out, force=args.force, progress=progress)
+    rows = write_phi0(args.study, args.overrides, values, out, force=args.force, progress=progress,
+                      readings=readings)
     n_div = sum(r["diverged"] == "yes" for r in rows)
     progress(f"  {n_div} of {len(rows)} runs diverged; wrote {out}")
     return 0

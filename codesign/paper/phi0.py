@@ -19,11 +19,12 @@ import numpy as np
 from codesign.errors import ConfigError
 from codesign.tables import csv_cell, csv_text
 
-__all__ = ["GROWTH", "COLUMNS", "sweep", "table_csv", "table_md", "plot_sweep", "write_phi0"]
+__all__ = ["GROWTH", "COLUMNS", "parse_readings", "sweep", "table_csv", "table_md", "plot_sweep", "write_phi0"]
 
 GROWTH = 10.0
 
 COLUMNS = (
+    "reading",
     "phi0",
     "status",
     "diverged",
@@ -35,10 +36,33 @@ COLUMNS = (
 )
 
 
+def parse_readings(text: str) -> list[str]:
+    """``all`` or a comma list of :data:`codesign.controllers.mfac.READINGS`.
+
+    Parameters
+    ----------
+    text : str
+        The ``--readings`` value.
+
+    Returns
+    -------
+    list of str
+        The readings, in the order given.
+    """
+    from codesign.controllers.mfac import READINGS
+
+    names = list(READINGS) if text.strip() == "all" else [r.strip() for r in text.split(",") if r.strip()]
+    bad = [r for r in names if r not in READINGS]
+    if bad or not names:
+        raise ConfigError("--readings", f"expected 'all' or some of {', '.join(READINGS)}, got {text!r}")
+    return names
+
+
 def sweep(
-    study_spec: str, overrides: Sequence[str], values: Sequence[float]
+    study_spec: str, overrides: Sequence[str], values: Sequence[float], reading: str | None = None
 ) -> list[dict[str, Any]]:
-    """One ``mfac`` run per ``φ̂(0)``; settling of ``|y|`` with the study's ``metrics.tol``.
+    """One ``mfac`` run per ``φ̂(0)`` under ``reading`` (``None``: the study's, else the
+    default); settling of ``|y|`` with the study's ``metrics.tol``.
 
     Parameters
     ----------
@@ -48,6 +72,8 @@ def sweep(
         ``--set`` strings.
     values : sequence of float
         The φ̂(0) values (non-zero).
+    reading : str, optional
+        The ``mfac.reading`` to pin.
 
     Returns
     -------
@@ -62,8 +88,9 @@ def sweep(
     for phi0 in values:
         if phi0 == 0:
             raise ConfigError("--phi0", "φ̂(0) = 0 is not allowed (the reset rule needs its sign)")
+        pinned = [] if reading is None else [f'mfac.reading="{reading}"']
         study = load_study(
-            study_spec, [*overrides, 'controllers=["mfac"]', f"mfac.phi0={phi0!r}"], warn=False
+            study_spec, [*overrides, 'controllers=["mfac"]', f"mfac.phi0={float(phi0)!r}", *pinned], warn=False
         )
         if study.output is None:
             raise ConfigError(
@@ -76,6 +103,7 @@ def sweep(
         diverged = run.trajectory.status == "diverged" or not y[-1] <= GROWTH * max(y[0], 1.0)
         rows.append(
             {
+                "reading": study.controller_params["mfac"].get("reading", "default"),
                 "phi0": float(phi0),
                 "status": run.trajectory.status,
                 "diverged": "yes" if diverged else "no",
@@ -126,12 +154,19 @@ def table_md(rows: Sequence[dict[str, Any]], title: str) -> str:
         "",
         f"{len(rows)} runs, {n_div} diverged.",
         "",
-        "| φ̂(0) | diverged | final abs y | max abs y | settling step | stop step | PPD resets |",
-        "| ---: | :---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for reading in dict.fromkeys(r["reading"] for r in rows):
+        of = [r for r in rows if r["reading"] == reading]
+        div = [f"{r['phi0']:g}" for r in of if r["diverged"] == "yes"]
+        lines.append(f"- reading `{reading}`: {len(div)} of {len(of)} diverged ({', '.join(div) or 'none'})")
+    lines += [
+        "",
+        "| reading | φ̂(0) | diverged | final abs y | max abs y | settling step | stop step | PPD resets |",
+        "| :--- | ---: | :---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for r in rows:
         lines.append(
-            f"| {r['phi0']:g} | {r['diverged']} | {r['final_abs_y']:.4g} | {r['max_abs_y']:.4g} | "
+            f"| {r['reading']} | {r['phi0']:g} | {r['diverged']} | {r['final_abs_y']:.4g} | {r['max_abs_y']:.4g} | "
             f"{csv_cell(r['settling_step'])} | {csv_cell(r['stop_step'])} | {csv_cell(r['phi_resets'])} |"
         )
     return "\n".join(lines) + "\n"
@@ -153,23 +188,25 @@ def plot_sweep(rows: Sequence[dict[str, Any]], path: Path, title: str) -> None:
     -------
     None
     """
-    from codesign.figures import plt
+    from codesign.figures import DPI, plt
 
-    phi = np.array([r["phi0"] for r in rows])
-    fig, ax = plt.subplots(figsize=(6.4, 3.6))
-    ax.semilogy(phi, [r["final_abs_y"] for r in rows], "o-", ms=3, label="final |y|")
-    ax.semilogy(phi, [r["max_abs_y"] for r in rows], "s--", ms=3, label="max |y|")
-    div = [r["phi0"] for r in rows if r["diverged"] == "yes"]
-    for i, p in enumerate(div):
-        ax.axvline(p, color="C3", alpha=0.3, label="diverged" if i == 0 else None)
+    fig, ax = plt.subplots(figsize=(7.0, 3.2))
+    for j, reading in enumerate(dict.fromkeys(r["reading"] for r in rows)):
+        of = [r for r in rows if r["reading"] == reading]
+        phi = np.array([r["phi0"] for r in of])
+        ax.semilogy(phi, [r["final_abs_y"] for r in of], "o-", ms=3, color=f"C{j}", label=f"{reading}: final |y|")
+        ax.semilogy(phi, [r["max_abs_y"] for r in of], "s--", ms=3, color=f"C{j}", alpha=0.6,
+                    label=f"{reading}: max |y|")
+        div = [r["phi0"] for r in of if r["diverged"] == "yes"]
+        ax.plot(div, [1e-6] * len(div), "x", color=f"C{j}", label=f"{reading}: diverged")
     ax.axvline(40, color="0.5", ls=":", label="paper: φ̂(0) = 40")
     ax.set_xlabel(r"$\hat\phi(0)$")
     ax.set_ylabel("|y|")
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     fig.tight_layout()
-    fig.savefig(path, dpi=150, metadata={"Software": None})
+    fig.savefig(path, dpi=DPI, metadata={"Software": None})
     plt.close(fig)
 
 
@@ -180,6 +217,7 @@ def write_phi0(
     out: Path,
     force: bool = False,
     progress: Callable[[str], None] | None = None,
+    readings: Sequence[str | None] = (None,),
 ) -> list[dict[str, Any]]:
     """Run the sweep and write ``phi0_sweep.csv``/``.md``/``.png`` and ``provenance.json``
     into ``out`` (atomically); returns the rows.
@@ -198,6 +236,8 @@ def write_phi0(
         Replace a folder that is not a codesign output.
     progress : callable, optional
         Receives progress lines.
+    readings : sequence of str, optional
+        The ``mfac.reading`` values to sweep (``None``: the study's own).
 
     Returns
     -------
@@ -207,12 +247,13 @@ def write_phi0(
     from codesign.results import atomic_dir, provenance, write_json, write_text_atomic
 
     if progress:
-        progress(f"[{study_spec}] mfac for {len(values)} values of φ̂(0) …")
-    rows = sweep(study_spec, overrides, values)
+        named = ", ".join(r or "study's reading" for r in readings)
+        progress(f"[{study_spec}] mfac ({named}) for {len(values)} values of φ̂(0) …")
+    rows = [row for reading in readings for row in sweep(study_spec, overrides, values, reading)]
     title = f"{study_spec}: data-driven SMC (mfac) against φ̂(0)"
     with atomic_dir(out, force=force) as tmp:
         write_text_atomic(tmp / "phi0_sweep.csv", table_csv(rows))
         write_text_atomic(tmp / "phi0_sweep.md", table_md(rows, title))
         plot_sweep(rows, tmp / "phi0_sweep.png", title)
-        write_json(tmp / "provenance.json", provenance(None, {"phi0": list(values), "overrides": list(overrides)}))
+        write_json(tmp / "provenance.json", provenance(None, {"phi0": list(values), "readings": list(readings), "overrides": list(overrides)}))
     return rows

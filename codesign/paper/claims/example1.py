@@ -188,7 +188,7 @@ def judge_adaptive_speed(d: Mapping[str, Any]) -> tuple[str, str]:
     judge=judge_adaptive_speed,
 )
 def _measure_adaptive_speed(runs: RunCache) -> dict[str, Any]:
-    tuned = runs.get(CASE1, "adaptive", ("adaptive.Tp1=0.06",))
+    tuned = runs.get(CASE1, "adaptive", ('adaptive.reading="leakage"', "adaptive.Tp1=0.06"))  # δ0·Tp1 by hand
     return {
         "adaptive_settling": runs.get(CASE1, "adaptive").metrics["settling_step"],
         "robust_settling": runs.get(CASE1, "robust").metrics["settling_step"],
