@@ -255,5 +255,6 @@ def write_phi0(
         write_text_atomic(tmp / "phi0_sweep.csv", table_csv(rows))
         write_text_atomic(tmp / "phi0_sweep.md", table_md(rows, title))
         plot_sweep(rows, tmp / "phi0_sweep.png", title)
-        write_json(tmp / "provenance.json", provenance(None, {"phi0": list(values), "readings": list(readings), "overrides": list(overrides)}))
+        record = {"phi0": list(values), "readings": list(readings), "overrides": list(overrides)}
+        write_json(tmp / "provenance.json", provenance(None, record))
     return rows
