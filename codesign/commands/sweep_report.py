@@ -26,6 +26,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="Δ bins when the store has more than 100 distinct Δ values (random draws)",
     )
     p.add_argument("--no-plot", action="store_true", help="do not write robustness.png")
+    p.add_argument(
+        "--by",
+        metavar="KEY[,KEY]",
+        help="rank the values of these --vary keys ('method': whole labels) instead: "
+        "ranking.{csv,md,png} (codesign.sweep.ranking)",
+    )
 
 
 def main(args: argparse.Namespace) -> int:
@@ -35,6 +41,13 @@ def main(args: argparse.Namespace) -> int:
     if args.bins < 1:
         raise ConfigError("--bins", f"expected an integer >= 1, got {args.bins}")
     out = args.out or args.store.with_name(args.store.stem + "-report")
+    if args.by is not None:
+        from codesign.sweep.ranking import write_ranking
+
+        keys = [k.strip() for k in args.by.split(",")]
+        rows, paths = write_ranking(args.store, out, keys, args.sweep, plot=not args.no_plot)
+        print(f"{len(rows)} groups ranked; wrote {', '.join(map(str, paths))}", file=sys.stderr)
+        return 0
     cells, paths = write_report(
         args.store, out, sweep_id=args.sweep, bins=args.bins, plot=not args.no_plot
     )
