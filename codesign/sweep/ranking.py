@@ -229,8 +229,8 @@ def plot_ranking(rows: Sequence[RankRow], path: Path, title: str) -> None:
 
     fig, ax = plt.subplots(figsize=(8.5, 5.5))
     pts = [r for r in rows if r.settling_median is not None]
-    for i, r in enumerate(pts):
-        ax.scatter(r.settling_median, r.success_rate, color="C3" if r.pareto else f"C{i % 10}", s=28, zorder=3)
+    for r in pts:
+        ax.scatter(r.settling_median, r.success_rate, color="C3" if r.pareto else "C0", s=28, zorder=3)
         ax.annotate(r.group, (r.settling_median, r.success_rate), fontsize=6, xytext=(3, 2), textcoords="offset points")
     front = sorted((r for r in pts if r.pareto), key=lambda r: r.settling_median or 0)
     if front:
