@@ -258,7 +258,10 @@ def write_ranking(
     sweep_id: str | None = None,
     plot: bool = True,
 ) -> tuple[list[RankRow], list[Path]]:
-    """Write ``ranking.csv``, ``ranking.md`` and (``plot``) ``ranking.png`` into ``out``."""
+    """Write ``ranking.csv``, ``ranking.md``, (``plot``) ``ranking.png`` and ``provenance.json``
+    (package versions, git revision, the keys, the store's sweep ids) into ``out``."""
+    from codesign.results import provenance, write_json
+
     store, out = Path(store), Path(out)
     runs = load_run_metrics(store, sweep_id)
     rows = rank(runs, keys)
@@ -268,5 +271,18 @@ def write_ranking(
     write_text_atomic(paths[1], ranking_md(rows, keys, len(runs), title))
     if plot:
         paths.append(out / "ranking.png")
-        plot_ranking(rows, paths[2], f"Ranking by {', '.join(keys)}: {title}")
+        plot_ranking(rows, paths[-1], f"Ranking by {', '.join(keys)}: {title}")
+    paths.append(out / "provenance.json")
+    write_json(paths[-1], provenance(None, {"by": list(keys), "store": store.name, "sweeps": _sweeps(store)}))
     return rows, paths
+
+
+def _sweeps(store: Path) -> list[dict[str, Any]]:
+    """Id, study, seed and spec of each sweep in the store (what the ranking was made from)."""
+    conn = open_readonly(store)
+    try:
+        rows = conn.execute("SELECT sweep_id, study, seed, spec FROM sweeps ORDER BY created").fetchall()
+    finally:
+        conn.close()
+    keys = ("sweep_id", "study", "seed")
+    return [{**{k: r[k] for k in keys}, "spec": json.loads(r["spec"])} for r in rows]
