@@ -13,3 +13,6 @@ $PY -m codesign.cli sweep example1-case1 --store $DB $G --controllers imsmc --va
 date
 $PY -m codesign.cli sweep example1-case1 --store $DB --delta -3:3:7 --x0-samples 2 --seed 0 --jobs 2 --no-progress --controllers imsmc --vary imsmc.formulation=regularized,contractive --vary imsmc.init=warm --vary imsmc.solver=lm,ipopt,sqpmethod
 date
+$PY -m codesign.cli sweep example1-case1 --store $DB $G --controllers imsmc --vary imsmc.formulation=contractive,regularized --vary imsmc.init=warm --vary imsmc.solver=ipopt
+date
+$PY -m codesign.cli sweep-report $DB --by method --out docs/results/formulation-search
