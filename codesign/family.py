@@ -24,7 +24,7 @@ at most :data:`MAX_TRIES` draws per plant, then :class:`codesign.errors.DesignEr
 from __future__ import annotations
 
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -33,7 +33,16 @@ import numpy as np
 from codesign.errors import DesignError
 from codesign.plant import Plant
 
-__all__ = ["FamilyPlant", "MAX_TRIES", "family", "family_plant", "study_table", "run_on_plant"]
+__all__ = [
+    "FamilyPlant",
+    "MAX_TRIES",
+    "family",
+    "family_plant",
+    "judge_over_family",
+    "run_on_plant",
+    "study_table",
+    "tally",
+]
 
 MAX_TRIES = 200
 NX_RANGE = (2, 6)
@@ -152,3 +161,27 @@ def run_on_plant(
         for c in controllers:
             out[c] = run_controller(study, c)
     return out
+
+
+def tally(verdicts: Sequence[str]) -> dict[str, int]:
+    """``{"plants", "holds", "does_not_hold", "other"}`` from per-plant verdicts (the claims
+    ledger's ``holds`` / ``does-not-hold``; any other verdict, or an error, is ``other``)."""
+    return {
+        "plants": len(verdicts),
+        "holds": sum(v == "holds" for v in verdicts),
+        "does_not_hold": sum(v == "does-not-hold" for v in verdicts),
+        "other": sum(v not in ("holds", "does-not-hold") for v in verdicts),
+    }
+
+
+def judge_over_family(judge: Callable[[FamilyPlant], str], n: int, seed: int = 0) -> dict[str, int]:
+    """Apply ``judge`` (a claim's measure and judgement on one plant, returning its verdict) to
+    plants ``0 … n−1`` of family ``seed`` and :func:`tally` the verdicts; a plant on which
+    ``judge`` raises counts as ``other`` (the error is the claim's, not the family's)."""
+    verdicts = []
+    for fp in family(n, seed):
+        try:
+            verdicts.append(judge(fp))
+        except Exception:  # noqa: BLE001 - one plant's failure is a verdict, not a crash
+            verdicts.append("error")
+    return tally(verdicts)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from codesign.family import family, family_plant, run_on_plant, study_table
+from codesign.family import family, family_plant, judge_over_family, run_on_plant, study_table, tally
 from codesign.study import build_study, load_study
 from codesign.surface import design_surface, sliding_dynamics
 
@@ -58,3 +58,17 @@ def test_double_integrator_study() -> None:
     st = load_study("double-integrator", warn=False)
     assert np.allclose(st.plant.A, [[1, 0.1], [0, 1]]) and np.allclose(st.plant.B, [[0.005], [0.1]])
     assert np.allclose(st.plant.delta_A, 0.5 * np.array([[0, 0], [0.2, 0.1]]))
+
+
+def test_tally_and_judge_over_family() -> None:
+    assert tally(["holds", "does-not-hold", "not-testable", "holds", "error"]) == {
+        "plants": 5, "holds": 2, "does_not_hold": 1, "other": 2}
+
+    def judge(fp) -> str:  # a claim that holds exactly on open-loop stable plants
+        if fp.index == 0:
+            raise RuntimeError("boom")
+        return "holds" if fp.stable else "does-not-hold"
+
+    stable = sum(f.stable for f in FAM[1:6])
+    assert judge_over_family(judge, 6, seed=7) == {
+        "plants": 6, "holds": stable, "does_not_hold": 5 - stable, "other": 1}

@@ -1,8 +1,8 @@
 set -e
-cd /work/wt/h-contractive
-export PYTHONPATH=/work/wt/h-contractive
-PY=/work/main/.venv/bin/python
-DB=/tmp/hc/search.db
+# Run from the repository root: bash docs/results/formulation-search/commands.sh
+PY=${PY:-python}
+DB=${DB:-/tmp/hc/search.db}
+mkdir -p "$(dirname "$DB")"
 G="--delta -3:3:25 --x0-samples 4 --seed 0 --jobs 2 --no-progress"
 date
 $PY -m codesign.cli sweep example1-case1 --store $DB $G --controllers robust --vary robust.mu0_rule=fixed,deadbeat-clipped --vary robust.G=lmi,zero
