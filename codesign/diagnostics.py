@@ -23,8 +23,13 @@ the ``w`` the law used) with free variables ``v`` (Algorithm 1's ``full``, ``LG`
   active bound, has lower rank than its number of columns (a direction along which neither
   the data nor a constraint determines the answer: at ``L = 0`` every ``G`` is a minimiser).
 
-The run summary counts ``ill_posed_steps`` and ``unattained_steps``. Cost: one SVD of a
-``≤ (nx + ng) × nw`` matrix and four objective evaluations per step.
+The run summary counts ``ill_posed_steps`` and ``unattained_steps``. Cost: two SVDs of a
+``≤ (nx + ng) × nw`` matrix and four objective evaluations per step. The controller does not
+pay it inside the loop: it records the point of each step and :meth:`StepDiagnoser.batch`
+computes every step's diagnostics after the run, with one mapped CasADi call per Function
+and one stacked SVD per matrix shape; :meth:`StepDiagnoser.__call__` is the per-step
+reference it equals (a test checks it). Only ``imsmc.reject`` (:class:`StepRejecter`) needs a
+flag during the run, and then computes only the flags it rejects on.
 """
 
 from __future__ import annotations
@@ -41,6 +46,8 @@ from codesign.problem import CoDesignProblem, FastFunction, Layout, SubProblem
 __all__ = [
     "ACTIVE_TOL",
     "PATH_T",
+    "REJECT_FLAGS",
+    "StepRejecter",
     "StepDiagnostics",
     "StepDiagnoser",
     "scaling_path",
@@ -52,6 +59,9 @@ __all__ = [
 PATH_T = (2.0, 4.0, 8.0, 16.0)
 #: relative tolerance for "at a bound" / "constraint active" / "feasible along the path"
 ACTIVE_TOL = 1e-6
+#: what ``imsmc.reject`` may name: the two diagnostics, and ``opt`` (a usable but not
+#: stationary solve, i.e. a used-up ``fixed_iters`` budget, see :mod:`codesign.solvers`)
+REJECT_FLAGS = ("ill_posed", "unattained", "opt")
 
 
 @dataclass(frozen=True)
@@ -63,14 +73,15 @@ class StepDiagnostics:
     ill_posed: bool
 
 
-def singular_summary(J: np.ndarray) -> tuple[int, float]:
-    """``(rank, cond)`` of a ``m × n`` matrix over its ``n`` columns (zero-padded σ)."""
+def singular_summary(J: np.ndarray, s: np.ndarray | None = None) -> tuple[int, float]:
+    """``(rank, cond)`` of a ``m × n`` matrix over its ``n`` columns (zero-padded σ); ``s``:
+    its singular values when already computed (a stacked SVD)."""
     m, n = J.shape
     if n == 0:
         return 0, 1.0
     sv = np.zeros(n)
     if m:
-        s = np.linalg.svd(J, compute_uv=False)
+        s = np.linalg.svd(J, compute_uv=False) if s is None else s
         sv[: s.size] = s
     smax = float(sv.max())
     if not smax > 0:
@@ -147,31 +158,151 @@ class StepDiagnoser:
         g = self._g(w, p)[0]
         return bool(_within(np.atleast_1d(g), self._lbg, self._ubg).all())
 
-    def __call__(self, sub: SubProblem, w: np.ndarray, p: np.ndarray, w_used: np.ndarray) -> StepDiagnostics:
-        lay = self.layout
-        G_norm = float(np.linalg.norm(w_used[self._sl_G]))
-        if not np.isfinite(w).all():
-            return StepDiagnostics(-1, math.nan, G_norm, False, False)
-        Jr, g, Jg = (np.array(a, ndmin=2) for a in self._jac(w, p))
-        Jr = Jr.reshape(-1, lay.nw)
-        Jg = Jg.reshape(-1, lay.nw)
-        g = g.ravel()
+    def _pieces(
+        self, sub: SubProblem, w: np.ndarray, Jr: np.ndarray, g: np.ndarray, Jg: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The two matrices whose rank the diagnostics take: ``∂r/∂v`` over the free
+        variables, and it stacked with the active constraints' gradients over the free
+        variables not at an active bound."""
         free = sub.free
-        if self.has_residual:
-            rank, cond = singular_summary(Jr[:, free])
-        else:
-            rank, cond = -1, math.nan
         tol = ACTIVE_TOL * (1.0 + np.abs(w))
         at_bound = (w <= self._lbw + tol) | (w >= self._ubw - tol)
         cols = free[~at_bound[free]]
         gtol = ACTIVE_TOL * (1.0 + np.abs(g))
         active = (g <= self._lbg + gtol) | (g >= self._ubg - gtol)
-        stacked = np.vstack([Jr[:, cols], Jg[active][:, cols]])
+        return Jr[:, free], np.vstack([Jr[:, cols], Jg[active][:, cols]])
+
+    def _ray_possible(self, sub: SubProblem, w: np.ndarray) -> bool:
+        sl = self.layout.w_slices()
+        return (
+            "L" in sub.blocks
+            and "G" in sub.blocks
+            and bool(np.any(w[sl["L"]] != 0) and np.any(w[sl["G"]] != 0))
+        )
+
+    def unattained_only(self, sub: SubProblem, w: np.ndarray, p: np.ndarray) -> bool:
+        """The ``unattained`` flag alone (four objective evaluations, no SVD)."""
+        if not np.isfinite(w).all() or not self._ray_possible(sub, w):
+            return False
+        return unattained(
+            lambda v: float(self._J(v, p)[0][0]), lambda v: self._feasible(v, p), w, self.layout
+        )
+
+    def __call__(self, sub: SubProblem, w: np.ndarray, p: np.ndarray, w_used: np.ndarray) -> StepDiagnostics:
+        """The diagnostics of one step: the reference :meth:`batch` equals."""
+        lay = self.layout
+        G_norm = float(np.linalg.norm(w_used[self._sl_G]))
+        if not np.isfinite(w).all():
+            return StepDiagnostics(-1, math.nan, G_norm, False, False)
+        Jr, g, Jg = (np.array(a, ndmin=2) for a in self._jac(w, p))
+        Jr, Jg = Jr.reshape(-1, lay.nw), Jg.reshape(-1, lay.nw)
+        A, stacked = self._pieces(sub, w, Jr, g.ravel(), Jg)
+        rank, cond = singular_summary(A) if self.has_residual else (-1, math.nan)
         srank, _ = singular_summary(stacked)
-        flat = srank < cols.size
-        ray = False
-        if "L" in sub.blocks and "G" in sub.blocks:
-            ray = unattained(
-                lambda v: float(self._J(v, p)[0][0]), lambda v: self._feasible(v, p), w, lay
-            )
-        return StepDiagnostics(rank, cond, G_norm, ray, ray or flat)
+        ray = self.unattained_only(sub, w, p)
+        return StepDiagnostics(rank, cond, G_norm, ray, ray or srank < stacked.shape[1])
+
+    def batch(
+        self,
+        subs: list[SubProblem],
+        W: np.ndarray,
+        P: np.ndarray,
+        W_used: np.ndarray,
+    ) -> list[StepDiagnostics]:
+        """:meth:`__call__` for ``K`` steps at once: ``subs[k]``, rows ``W[k]`` (the point),
+        ``P[k]`` (its data), ``W_used[k]`` (what the law used); mapped CasADi calls and one
+        stacked SVD per matrix shape instead of ``K`` Python round trips."""
+        lay, K = self.layout, len(subs)
+        if K == 0:
+            return []
+        finite = np.isfinite(W).all(axis=1)
+        Wf = np.where(finite[:, None], W, 0.0)
+        f = self._jac.function.map(K)
+        Jr, g, Jg = (np.asarray(a) for a in f(Wf.T, P.T))
+        nr, ng = f.size1_out(0), f.size1_out(1)
+        Jr = Jr.reshape(nr, K, lay.nw).transpose(1, 0, 2)
+        Jg = Jg.reshape(ng, K, lay.nw).transpose(1, 0, 2)
+        g = g.reshape(ng, K).T
+        # path test: J at w(t) for every t, feasibility of every w(t), in two mapped calls
+        ray_ok = np.array([finite[k] and self._ray_possible(subs[k], W[k]) for k in range(K)])
+        idx = np.flatnonzero(ray_ok)
+        ray = np.zeros(K, dtype=bool)
+        if idx.size:
+            nt = len(PATH_T)
+            pts = np.stack([W[idx]] + [_scale_rows(W[idx], lay, t) for t in PATH_T], axis=1)
+            Pp = np.repeat(P[idx], nt + 1, axis=0)
+            Jt = np.asarray(self._J.function.map(idx.size * (nt + 1))(pts.reshape(-1, lay.nw).T, Pp.T))
+            Jt = Jt.reshape(idx.size, nt + 1)
+            gt = np.asarray(self._g.function.map(idx.size * (nt + 1))(pts.reshape(-1, lay.nw).T, Pp.T))
+            gt = gt.reshape(ng, idx.size, nt + 1).transpose(1, 2, 0)
+            feas = _within(pts, self._lbw, self._ubw).all(axis=2)
+            feas &= _within(gt, self._lbg, self._ubg).all(axis=2)
+            dec = (Jt[:, 1:] < Jt[:, :-1]).all(axis=1)
+            total = Jt[:, 0] - Jt[:, -1] > 1e-6 * Jt[:, 0] + 1e-15
+            ray[idx] = feas[:, 1:].all(axis=1) & dec & total
+        mats: list[tuple[np.ndarray, np.ndarray]] = [
+            self._pieces(subs[k], W[k], Jr[k], g[k], Jg[k]) if finite[k] else (np.zeros((0, 0)),) * 2
+            for k in range(K)
+        ]
+        sv = _stacked_svd([m for pair in mats for m in pair])
+        out = []
+        for k in range(K):
+            G_norm = float(np.linalg.norm(W_used[k, self._sl_G]))
+            if not finite[k]:
+                out.append(StepDiagnostics(-1, math.nan, G_norm, False, False))
+                continue
+            A, stacked = mats[k]
+            rank, cond = singular_summary(A, sv[2 * k]) if self.has_residual else (-1, math.nan)
+            srank, _ = singular_summary(stacked, sv[2 * k + 1])
+            r = bool(ray[k])
+            out.append(StepDiagnostics(rank, cond, G_norm, r, r or srank < stacked.shape[1]))
+        return out
+
+
+def _scale_rows(W: np.ndarray, layout: Layout, t: float) -> np.ndarray:
+    """:func:`scaling_path` on every row of ``W``."""
+    sl = layout.w_slices()
+    out = np.array(W, dtype=float)
+    out[:, sl["L"]] /= t
+    out[:, sl["G"]] *= t
+    return out
+
+
+def _stacked_svd(mats: list[np.ndarray]) -> list[np.ndarray | None]:
+    """Singular values of each matrix, one ``np.linalg.svd`` per distinct shape."""
+    out: list[np.ndarray | None] = [None] * len(mats)
+    by_shape: dict[tuple[int, int], list[int]] = {}
+    for i, m in enumerate(mats):
+        if m.shape[0] and m.shape[1]:
+            by_shape.setdefault(m.shape, []).append(i)
+    for ids in by_shape.values():
+        s = np.linalg.svd(np.stack([mats[i] for i in ids]), compute_uv=False)
+        for i, row in zip(ids, s, strict=True):
+            out[i] = row
+    return out
+
+
+class StepRejecter:
+    """``imsmc.reject``: the first of ``flags`` a solved step raises, or ``""``. Computes only
+    what the flags need (``opt``: nothing; ``unattained``: the path test; ``ill_posed``: the
+    full diagnostics) at the point the step's last solve returned."""
+
+    def __init__(self, problem: CoDesignProblem, flags: tuple[str, ...] | list[str]) -> None:
+        self.flags = tuple(flags)
+        self.diag = StepDiagnoser(problem) if set(self.flags) - {"opt"} else None
+        self.subs = problem.subproblems
+
+    def __call__(
+        self, point: tuple[str, np.ndarray] | None, res: object, p: np.ndarray, w_used: np.ndarray
+    ) -> str:
+        for flag in self.flags:
+            if flag == "opt" and not getattr(res, "success", False):
+                return flag
+            if point is None or self.diag is None:
+                continue
+            sub, w = self.subs[point[0]], point[1]
+            if flag == "unattained" and self.diag.unattained_only(sub, w, p):
+                return flag
+            if flag == "ill_posed" and self.diag(sub, w, p, w_used).ill_posed:
+                return flag
+        return ""

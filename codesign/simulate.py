@@ -72,6 +72,10 @@ def simulate(
             break
     wall = time.perf_counter() - t0
     K = stop if stop is not None else steps
+    # telemetry a controller computes for the whole run at once, after it (diagnostics)
+    finish = getattr(controller, "finish_columns", None)
+    if finish is not None:
+        extra.update(finish())
     return Trajectory(
         controller=controller.name,
         x=xs[: K + 1],

@@ -78,7 +78,7 @@ def test_fixed_iters_runs_exactly_n_iterations(prob, rng: np.random.Generator, n
     p = _data(rng, prob)
     solver = make_solver(name, sub, {"fixed_iters": 7})
     res = solver.solve(0.1 * np.ones(sub.nv), p)
-    assert res.iters == 7 and res.status == "ok"
+    assert res.iters == 7 and res.status in ("ok", "fixed") and res.usable
     again = solver.solve(0.1 * np.ones(sub.nv), p)
     assert np.array_equal(
         res.v, again.v

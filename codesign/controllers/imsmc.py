@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from codesign.controllers.base import StepOutput, jsonable, register_controller
-from codesign.diagnostics import StepDiagnoser
+from codesign.diagnostics import REJECT_FLAGS, StepDiagnoser, StepRejecter
 from codesign.formulation import formulation_spec, parse_formulation_params
 from codesign.params import (
     int_at_least,
@@ -55,6 +55,15 @@ __all__ = ["DIAG_COLUMNS", "ImsmcConfig", "ImsmcController", "clip_mu0"]
 
 #: per-step telemetry of :mod:`codesign.diagnostics` (``diagnostics = true``)
 DIAG_COLUMNS = ("jac_rank", "jac_cond", "G_norm", "unattained", "ill_posed")
+
+
+def reject_flags_error(v: Any) -> str | None:
+    """Why ``v`` is not a list of :data:`codesign.diagnostics.REJECT_FLAGS`, or ``None``."""
+    known = ", ".join(REJECT_FLAGS)
+    if not isinstance(v, (list, tuple)) or not all(isinstance(x, str) for x in v):
+        return f"expected a list of flags from {known}"
+    bad = [x for x in v if x not in REJECT_FLAGS]
+    return f"unknown flag {bad[0]!r} (known: {known})" if bad else None
 
 
 def is_bool(v: Any) -> str | None:
@@ -99,6 +108,12 @@ class ImsmcConfig:
     diagnostics: bool = param(
         True, is_bool, "record per-step well-posedness diagnostics (codesign.diagnostics)"
     )
+    reject: Any = param(
+        (),
+        reject_flags_error,
+        "flags that reject a solved step like a failed solve (fallback): "
+        + ", ".join(REJECT_FLAGS),
+    )
 
     def validate(self, prefix: str) -> None:
         spec = formulation_spec(self.formulation, field=f"{prefix}.formulation")
@@ -131,6 +146,7 @@ class ImsmcController:
         if self._feas_tol is not None:
             self._g = FastFunction(self.problem.functions["constraints"])
         self._diag = StepDiagnoser(self.problem) if config.diagnostics else None
+        self._reject = StepRejecter(self.problem, config.reject) if config.reject else None
         self._i_mu = lay.w_slices()["mu0"].start
         self._sl_G = lay.w_slices()["G"]
         ps = lay.p_slices()
@@ -147,6 +163,7 @@ class ImsmcController:
         self.columns = ("mu0_raw", "mu0", *self._G_cols, *self._L_cols) + (
             "J",
             "iters",
+            "opt",
             "status",
             "in_band",
             "fallback",
@@ -166,13 +183,16 @@ class ImsmcController:
         self._s_prev: np.ndarray | None = None
         self._status: Counter[str] = Counter()
         self._counts = Counter(
-            {"fallback_steps": 0, "in_band_steps": 0, "mu0_clipped_steps": 0, "resolve_steps": 0}
+            {"fallback_steps": 0, "in_band_steps": 0, "mu0_clipped_steps": 0, "resolve_steps": 0,
+             **({"rejected_steps": 0} if self._reject is not None else {})}
         )
         self._iters = 0
         self._max_abs_G = 0.0  # over the G(k+1) the law set, k >= 0 (G(0) = G0 not included)
         self._max_abs_G_tried = 0.0  # over every finite G a solver returned, accepted or not
         self._max_G_norm = 0.0
         self._diag_counts = Counter({"ill_posed_steps": 0, "unattained_steps": 0})
+        self._diag_points: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]] = []
+        self._diag_columns: dict[str, list[Any]] | None = None
         self._last_point: tuple[str, np.ndarray] | None = None
 
     def _solve(self, sub: str, v0: np.ndarray) -> tuple[np.ndarray | None, SolveResult]:
@@ -186,11 +206,11 @@ class ImsmcController:
             w = None
         if np.isfinite(res.v).all():
             self._last_point = (sub, sp.expand(res.v, self._p) if w is None else w)
-        if res.success and self._feas_tol is not None:
+        if res.usable and self._feas_tol is not None:
             w_chk = self._last_point[1] if self._last_point else None
             if w_chk is not None and not self._feasible(w_chk):
                 res.status = "infeasible"
-        if not res.success:
+        if not res.usable:
             return None, res
         return (sp.expand(res.v, self._p) if w is None else w), res
 
@@ -247,7 +267,13 @@ class ImsmcController:
                         p[self._sl_w] = w
                         w, res = self._solve("LG", subs["LG"].restrict(w))
                         results.append(("LG", res))
-        failed = [f"{n}:{r.status}" for n, r in results if not r.success]
+        if w is not None and self._reject is not None:
+            flag = self._reject(self._last_point, results[-1][1], p, w)
+            if flag:
+                self._counts["rejected_steps"] += 1
+                results[-1][1].status = f"rejected_{flag}"
+                w = None
+        failed = [f"{n}:{r.status}" for n, r in results if not r.usable]
         status = failed[0] if failed else "ok"
         self._status[status] += 1
         if w is None:
@@ -269,6 +295,7 @@ class ImsmcController:
             {
                 "J": float(J[0]),
                 "iters": iters,
+                "opt": max(r.opt for _, r in results),
                 "status": status,
                 "in_band": int(in_band),
                 "fallback": int(bool(failed)),
@@ -276,22 +303,34 @@ class ImsmcController:
         )
         extra.update(zip(self._varpi_cols, varpi.tolist(), strict=True))
         self._max_G_norm = max(self._max_G_norm, float(np.linalg.norm(Gw)))
-        if self._diag is not None:
+        if self._diag is not None:  # diagnosed after the run (finish_columns), not here
             sub, w_at = self._last_point or (results[-1][0], w)
-            d = self._diag(subs[sub], w_at, p, w)
-            self._diag_counts["ill_posed_steps"] += int(d.ill_posed)
-            self._diag_counts["unattained_steps"] += int(d.unattained)
-            extra.update(
-                {
-                    "jac_rank": d.jac_rank,
-                    "jac_cond": d.jac_cond,
-                    "G_norm": d.G_norm,
-                    "unattained": int(d.unattained),
-                    "ill_posed": int(d.ill_posed),
-                }
-            )
+            self._diag_points.append((sub, w_at.copy(), p.copy(), w.copy()))
         extra["solve_us"] = sum(r.time_s for _, r in results) * 1e6
         return StepOutput(u=u, s=s, extra=extra)
+
+    def finish_columns(self) -> dict[str, list[Any]]:
+        """The diagnostics columns of every step so far, computed at once
+        (:meth:`codesign.diagnostics.StepDiagnoser.batch`); ``{}`` without diagnostics."""
+        if self._diag is None:
+            return {}
+        if self._diag_columns is None or len(self._diag_columns["G_norm"]) != len(self._diag_points):
+            pts = self._diag_points
+            subs = self.problem.subproblems
+            ds = self._diag.batch(
+                [subs[q[0]] for q in pts],
+                *(np.array([q[i] for q in pts]).reshape(len(pts), -1) for i in (1, 2, 3)),
+            )
+            self._diag_counts["ill_posed_steps"] = sum(int(d.ill_posed) for d in ds)
+            self._diag_counts["unattained_steps"] = sum(int(d.unattained) for d in ds)
+            self._diag_columns = {
+                "jac_rank": [d.jac_rank for d in ds],
+                "jac_cond": [d.jac_cond for d in ds],
+                "G_norm": [d.G_norm for d in ds],
+                "unattained": [int(d.unattained) for d in ds],
+                "ill_posed": [int(d.ill_posed) for d in ds],
+            }
+        return self._diag_columns
 
     def params(self) -> dict[str, Any]:
         fspec = formulation_spec(self.config.formulation)
@@ -313,6 +352,7 @@ class ImsmcController:
     def summary(self) -> dict[str, Any]:
         lay = self.layout
         _, G, mu0 = lay.unpack_w(self._w)
+        self.finish_columns()  # the diagnostics counts
         return {
             **dict(self._counts),
             "status_counts": dict(sorted(self._status.items())),

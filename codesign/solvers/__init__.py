@@ -9,9 +9,23 @@ natively (:data:`CAPABILITIES`) and, for what it does not, a documented handling
 (``bounds → projection``, ``constraints → quadratic-penalty``); anything else is refused
 before the run with a :class:`SolverError` naming the solver and the formulation.
 
-``status`` is ``"ok"`` on success, else one of ``"max_iter"``, ``"nonfinite"``, ``"error"``,
-``"stalled"`` or the solver's own return status in lower case; ``success`` is
-``status == "ok"``. ``time_s`` is the solver's own wall time for this call.
+One criterion of success for every solver (:func:`stationary`): ``status`` is ``"ok"`` iff
+the returned point is first-order stationary, ``opt ≤ gtol · max(1, |f|)``, where ``opt`` is
+the KKT residual of the sub-problem at the returned point, computed by codesign from the
+problem's own functions (not taken from the solver's report):
+
+- least squares without bounds or constraints: ``opt = ‖∇f‖∞ = ‖2 Jᵀr‖∞``;
+- with bounds: the projected gradient ``‖v − Π(v − ∇f)‖∞``;
+- with constraints: ``max(‖∇f + ∂gᵀλ_g + λ_v‖∞, violation, complementarity)`` with the
+  solver's multipliers (IPOPT, SQP); a penalty-handled solver (Gauss-Newton, LM) uses the
+  projected gradient of its penalised objective and the violation of the original ``g``.
+
+``gtol`` is an option of every built-in solver (default :data:`GTOL`). Otherwise ``status``
+says why: ``"max_iter"``, ``"stalled"`` (no descent step found), ``"xtol"`` (steps below
+``xtol`` while not stationary), ``"fixed"`` (a ``fixed_iters`` budget used up while not
+stationary: the iterate is *usable*, the documented semantics of a fixed count), ``"nonfinite"``,
+``"error"`` or an NLP solver's own return status in lower case. ``success`` is
+``status == "ok"``; ``usable`` adds ``"fixed"``. ``time_s`` is the solver's own wall time.
 """
 
 from __future__ import annotations
@@ -35,6 +49,8 @@ __all__ = [
     "SolveResult",
     "Solver",
     "SolverPlugin",
+    "GTOL",
+    "stationary",
     "make_solver",
     "merge_options",
     "needs_of",
@@ -47,6 +63,29 @@ __all__ = [
 #: ``bounds``: box bounds on the variables; ``constraints``: general g(w) with bounds.
 CAPABILITIES = ("least-squares", "objective", "bounds", "constraints")
 
+#: default ``gtol`` of the stationarity criterion :func:`stationary` (all built-in solvers)
+GTOL = 1e-6
+
+
+def stationary(opt: float, f: float, gtol: float) -> bool:
+    """The one success criterion: ``opt ≤ gtol · max(1, |f|)`` with both finite.
+
+    Parameters
+    ----------
+    opt : float
+        The KKT residual at the point (see the module docstring).
+    f : float
+        The objective at the point.
+    gtol : float
+        The relative tolerance.
+
+    Returns
+    -------
+    bool
+        Whether the point counts as first-order stationary.
+    """
+    return math.isfinite(opt) and math.isfinite(f) and opt <= gtol * max(1.0, abs(f))
+
 
 @dataclass
 class SolveResult:
@@ -56,10 +95,17 @@ class SolveResult:
     status: str
     time_s: float = 0.0
     message: str = ""
+    #: KKT residual at ``v`` (module docstring); NaN when not computed (an error)
+    opt: float = math.nan
 
     @property
     def success(self) -> bool:
         return self.status == "ok"
+
+    @property
+    def usable(self) -> bool:
+        """Stationary, or the iterate of a used-up ``fixed_iters`` budget."""
+        return self.status in ("ok", "fixed")
 
 
 @runtime_checkable

@@ -11,9 +11,60 @@ import numpy as np
 
 from codesign.errors import SolverError
 from codesign.problem import FastFunction, SubProblem
-from codesign.solvers import SolveResult
+from codesign.solvers import SolveResult, stationary
 
-__all__ = ["LeastSquares", "NlpSolver", "penalty_residual"]
+__all__ = ["LeastSquares", "NlpSolver", "kkt_function", "penalty_residual", "violation"]
+
+
+def violation(sub: SubProblem, v: ca.SX) -> ca.SX:
+    """``max(0, lbv − v, v − ubv, lbg − g, g − ubg)`` over the finite bounds (0 when none)."""
+    terms = [ca.SX(0)]
+    for i in range(sub.nv):
+        if math.isfinite(sub.lbv[i]):
+            terms.append(sub.lbv[i] - v[i])
+        if math.isfinite(sub.ubv[i]):
+            terms.append(v[i] - sub.ubv[i])
+    for i in range(sub.g.numel()):
+        if math.isfinite(sub.lbg[i]):
+            terms.append(sub.lbg[i] - sub.g[i])
+        if math.isfinite(sub.ubg[i]):
+            terms.append(sub.g[i] - sub.ubg[i])
+    return ca.mmax(ca.vertcat(*terms))
+
+
+def _projected_gradient(sub: SubProblem, grad: ca.SX) -> ca.SX:
+    """``‖v − Π(v − ∇f)‖∞`` (``‖∇f‖∞`` without bounds): the bound-constrained KKT residual."""
+    v = sub.v
+    if not sub.has_bounds:
+        return ca.mmax(ca.fabs(grad))
+    proj = ca.fmin(ca.fmax(v - grad, ca.DM(sub.lbv)), ca.DM(sub.ubv))
+    return ca.mmax(ca.fabs(v - proj))
+
+
+def kkt_function(sub: SubProblem) -> ca.Function:
+    """``kkt(v, p, lam_g, lam_x) → (f, opt)`` for an NLP solver's answer: ``opt`` =
+    ``max(‖∇f + ∂gᵀλ_g + λ_x‖∞, violation, max min(|λ|, distance to its bound))`` (CasADi's
+    sign convention; the complementarity term is the natural residual ``min(|λ|, s)``); the bound-free, constraint-free case is ``‖∇f‖∞``."""
+    v, p = sub.v, sub.p
+    lam_g = ca.SX.sym("lam_g", sub.g.numel())
+    lam_x = ca.SX.sym("lam_x", sub.nv)
+    lag = sub.objective + ca.dot(lam_g, sub.g) + ca.dot(lam_x, v)
+    parts = [ca.mmax(ca.fabs(ca.gradient(lag, v))), violation(sub, v)]
+    for lam, val, lo, hi in ((lam_x, v, sub.lbv, sub.ubv), (lam_g, sub.g, sub.lbg, sub.ubg)):
+        for i in range(val.numel()):
+            dist = [ca.fabs(val[i] - b) for b in (lo[i], hi[i]) if math.isfinite(b)]
+            if dist:
+                parts.append(ca.fmin(ca.fabs(lam[i]), ca.mmin(ca.vertcat(*dist))))
+            else:
+                parts.append(ca.fabs(lam[i]))
+    opt = ca.mmax(ca.vertcat(*parts))
+    return ca.Function(
+        f"{sub.name}_kkt",
+        [v, p, lam_g, lam_x],
+        [ca.densify(sub.objective), ca.densify(opt)],
+        ["v", "p", "lam_g", "lam_x"],
+        ["f", "opt"],
+    )
 
 
 def penalty_residual(sub: SubProblem, rho: float) -> ca.SX:
@@ -34,8 +85,10 @@ class LeastSquares:
     runs inside CasADi: numpy's per-call overhead would dominate). With ``r, J = ∂r/∂v``,
     ``f = ‖r‖²``, ``g = Jᵀr``, ``H = JᵀJ`` at ``v``:
 
-    - ``gn(v, p) → (f, 2g, d, ‖2g‖∞)``, ``d = −(H + λ I)⁻¹ g``, ``λ = reg · max(1, max diag H)``;
-    - ``lm(v, p, λ) → (f, 2g, d, pred, max diag H, ‖2g‖∞)``, ``d = −(H + λ I)⁻¹ g``,
+    - ``gn(v, p) → (f, 2g, d, opt)``, ``d = −(H + λ I)⁻¹ g``, ``λ = reg · max(1, max diag H)``,
+      ``opt`` the KKT residual of :mod:`codesign.solvers` (projected ``‖2g‖∞`` of the
+      penalised objective, and the violation of the original constraints);
+    - ``lm(v, p, λ) → (f, 2g, d, pred, max diag H, opt)``, ``d = −(H + λ I)⁻¹ g``,
       ``pred = f − ‖r + J d‖²`` (the linear model's decrease);
     - ``pred(v, s, p) → f − ‖r + J s‖²`` for a projected step ``s``;
     - ``f(v, p) → ‖r‖²``.
@@ -62,14 +115,14 @@ class LeastSquares:
         d_lm = -ca.solve(H + lam * ca.SX.eye(n), g)
         name = sub.name
         dense = ca.densify
-        ginf = dense(ca.mmax(ca.fabs(2 * g)))
+        ginf = dense(ca.fmax(_projected_gradient(sub, 2 * g), violation(sub, v)))
         self.functions = {
             "gn": ca.Function(
                 f"{name}_gn",
                 [v, p],
                 [dense(f), dense(2 * g), dense(d_gn), ginf],
                 ["v", "p"],
-                ["f", "grad", "d", "grad_inf"],
+                ["f", "grad", "d", "opt"],
             ),
             "lm": ca.Function(
                 f"{name}_lm",
@@ -83,7 +136,7 @@ class LeastSquares:
                     ginf,
                 ],
                 ["v", "p", "lam"],
-                ["f", "grad", "d", "pred", "hmax", "grad_inf"],
+                ["f", "grad", "d", "pred", "hmax", "opt"],
             ),
             "pred": ca.Function(
                 f"{name}_pred",
@@ -123,7 +176,10 @@ class LeastSquaresSolver:
 
 class NlpSolver:
     """A ``casadi.nlpsol`` over ``(v, p)`` with the sub-problem's objective, ``g`` and bounds,
-    created once; :meth:`solve` maps its stats to a :class:`SolveResult`."""
+    created once; :meth:`solve` maps its answer to a :class:`SolveResult` whose ``status`` is
+    the common criterion on ``opt`` computed from the multipliers (:func:`kkt_function`), the
+    solver's own return status when it is not met (``max_iter`` for an iteration limit,
+    ``not_stationary`` when the solver claimed success)."""
 
     def __init__(
         self,
@@ -135,6 +191,9 @@ class NlpSolver:
     ):
         self.name, self.sub, self.options, self.handling = name, sub, options, handling
         nlp = {"x": sub.v, "p": sub.p, "f": sub.objective, "g": sub.g}
+        options = dict(options)
+        self.gtol = float(options.pop("gtol"))
+        self._kkt = kkt_function(sub)
         try:
             self.solver = ca.nlpsol(f"imsmc_{sub.name}_{name}", plugin, nlp, options)
         except RuntimeError as exc:
@@ -153,16 +212,17 @@ class NlpSolver:
         out = self.solver(x0=v0, p=p, **self._bounds)
         stats = self.solver.stats()
         raw = str(stats.get("return_status", "unknown"))
-        if stats.get("success", False):
+        v = np.asarray(out["x"]).ravel()
+        f_k, opt_k = self._kkt(v, p, out["lam_g"], out["lam_x"])
+        f, opt = float(f_k), float(opt_k)
+        if stationary(opt, f, self.gtol):
             status = "ok"
-        elif raw == "Maximum_Iterations_Exceeded":
+        elif raw in ("Maximum_Iterations_Exceeded", "Maximum_Iterations_Reached"):
             status = "max_iter"
+        elif stats.get("success", False):
+            status = "not_stationary"
         else:
             status = raw.lower()
         return SolveResult(
-            v=np.asarray(out["x"]).ravel(),
-            f=float(out["f"]),
-            iters=int(stats.get("iter_count", 0)),
-            status=status,
-            message=raw,
+            v=v, f=f, iters=int(stats.get("iter_count", 0)), status=status, message=raw, opt=opt
         )

@@ -9,12 +9,14 @@ Iteration (``f = ‖r‖²``, ``∇f = 2 Jᵀr``, ``H = JᵀJ``, all at ``v``; f
     α = 1, ½, ¼, … (at most max_backtracks):     vₜ = Π(v + α d)
         accept the first with ‖r(vₜ)‖² ≤ f + c1 · ∇fᵀ(vₜ − v);  none accepted → v unchanged
 
-``Π`` projects onto the sub-problem's box (bounds handled by projection). Stops (unless
-``fixed_iters``) when ``‖∇f‖∞ ≤ gtol`` or ``‖vₜ − v‖∞ ≤ xtol (1 + ‖v‖∞)`` (status ``ok``),
-after ``max_iter`` iterations (``max_iter``), or when no step is accepted (``ok`` if the
-predicted decrease ``−∇fᵀd`` is at round-off, ``≤ 1e-12 (1 + f)``, else ``stalled``).
-``fixed_iters = n > 0`` runs exactly ``n`` iterations with no early stop (status ``ok``
-unless non-finite): the reference for a compiled, unrolled loop.
+``Π`` projects onto the sub-problem's box (bounds handled by projection). With ``opt`` the KKT
+residual at ``v`` (:mod:`codesign.solvers`), stops (unless ``fixed_iters``) when
+``opt ≤ gtol · max(1, f)`` (status ``ok``, the one criterion of every solver), when a step
+is ``‖vₜ − v‖∞ ≤ xtol (1 + ‖v‖∞)`` (``ok`` if ``vₜ`` is stationary, else ``xtol``), after
+``max_iter`` iterations (``max_iter``), or when no step is accepted (``stalled``: a
+vanishing predicted decrease on an ill-conditioned problem is not a minimum).
+``fixed_iters = n > 0`` runs exactly ``n`` iterations with no early stop (status ``ok`` if
+the last iterate is stationary, else ``fixed``): the reference for a compiled, unrolled loop.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from codesign.problem import SubProblem
-from codesign.solvers import Solver, SolveResult, register_solver
+from codesign.solvers import GTOL, Solver, SolveResult, register_solver, stationary
 from codesign.solvers.common import LeastSquaresSolver
 
 DEFAULTS: dict[str, Any] = {
@@ -47,15 +49,13 @@ class GaussNewton(LeastSquaresSolver):
         o, lsq = self.options, self.lsq
         fixed, n_iter, v = self._start(v0)
         gtol, xtol, c1 = o["gtol"], o["xtol"], o["c1"]
-        status, it = "max_iter", 0
-        f = math.nan
+        it, stop = 0, ""
         while True:
-            f_arr, grad, d, ginf = lsq.gn(v, p)
-            f = float(f_arr[0])
-            if it >= n_iter or not math.isfinite(f):
-                break
-            if not fixed and ginf[0] <= gtol:
-                status = "ok"
+            f_arr, grad, d, opt_arr = lsq.gn(v, p)
+            f, opt = float(f_arr[0]), float(opt_arr[0])
+            done = stationary(opt, f, gtol)
+            if (done and not fixed) or it >= n_iter or stop or not math.isfinite(f):
+                status = "ok" if done else (stop or ("fixed" if fixed else "max_iter"))
                 break
             it += 1
             alpha, accepted = 1.0, False
@@ -69,17 +69,13 @@ class GaussNewton(LeastSquaresSolver):
             if not accepted:
                 if fixed:
                     continue
-                status = "ok" if -float(grad @ d) <= 1e-12 * (1.0 + f) else "stalled"
+                status = "stalled"
                 break
             step_inf = float(np.abs(vt - v).max())
             v = vt
             if not fixed and step_inf <= xtol * (1.0 + float(np.abs(v).max())):
-                f = ft
-                status = "ok"
-                break
-        if fixed:
-            status = "ok"
-        return SolveResult(v=v, f=f, iters=it, status=status)
+                stop = "xtol"  # evaluated at vt on the next pass: ok only if stationary
+        return SolveResult(v=v, f=f, iters=it, status=status, opt=opt)
 
 
 @register_solver(

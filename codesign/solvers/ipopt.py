@@ -7,10 +7,11 @@ from __future__ import annotations
 from typing import Any
 
 from codesign.problem import SubProblem
-from codesign.solvers import Solver, register_solver
+from codesign.solvers import GTOL, Solver, register_solver
 from codesign.solvers.common import NlpSolver
 
 DEFAULTS: dict[str, Any] = {
+    "gtol": GTOL,  # codesign's stationarity criterion (codesign.solvers), not an nlpsol option
     "ipopt.print_level": 0,
     "ipopt.sb": "yes",
     "ipopt.hessian_approximation": "exact",

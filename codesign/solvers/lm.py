@@ -11,9 +11,11 @@ With ``f = ‖r‖²``, ``g = Jᵀr``, ``H = JᵀJ`` at ``v`` (formulas in
     else:                     λ ← λ ν;  ν ← 2ν
 
 ``Π`` projects onto the box (bounds by projection). Stops (unless ``fixed_iters``) when
-``‖2g‖∞ ≤ gtol`` or an accepted ``‖s‖∞ ≤ xtol (1 + ‖v‖∞)`` (``ok``), after ``max_iter``
-iterations (``max_iter``), or when ``λ > 1e20`` (``stalled``). ``fixed_iters = n > 0``: exactly
-``n`` iterations, rejected ones included, no early stop.
+``opt ≤ gtol · max(1, f)`` (``ok``; ``opt`` the KKT residual of :mod:`codesign.solvers`), an
+accepted ``‖s‖∞ ≤ xtol (1 + ‖v‖∞)`` (``ok`` if stationary there, else ``xtol``), after
+``max_iter`` iterations (``max_iter``), or when ``λ > 1e20`` (``stalled``).
+``fixed_iters = n > 0``: exactly ``n`` iterations, rejected ones included, no early stop
+(``ok`` if the last iterate is stationary, else ``fixed``).
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from codesign.problem import SubProblem
-from codesign.solvers import Solver, SolveResult, register_solver
+from codesign.solvers import GTOL, Solver, SolveResult, register_solver, stationary
 from codesign.solvers.common import LeastSquaresSolver
 
 DEFAULTS: dict[str, Any] = {
@@ -46,14 +48,13 @@ class LevenbergMarquardt(LeastSquaresSolver):
         gtol, xtol = o["gtol"], o["xtol"]
         lam = o["tau"] * max(1e-12, float(lsq.lm(v, p, 1.0)[4][0]))
         nu = 2.0
-        status, it = "max_iter", 0
+        it, stop = 0, ""
         while True:
-            f_arr, grad, d, pred_d, _, ginf = lsq.lm(v, p, lam)
-            f = float(f_arr[0])
-            if it >= n_iter or not math.isfinite(f):
-                break
-            if not fixed and ginf[0] <= gtol:
-                status = "ok"
+            f_arr, grad, d, pred_d, _, opt_arr = lsq.lm(v, p, lam)
+            f, opt = float(f_arr[0]), float(opt_arr[0])
+            done = stationary(opt, f, gtol)
+            if (done and not fixed) or it >= n_iter or stop or not math.isfinite(f):
+                status = "ok" if done else (stop or ("fixed" if fixed else "max_iter"))
                 break
             if not fixed and lam > 1e20:
                 status = "stalled"
@@ -73,15 +74,11 @@ class LevenbergMarquardt(LeastSquaresSolver):
                 lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
                 nu = 2.0
                 if not fixed and float(np.abs(s).max()) <= xtol * (1.0 + float(np.abs(v).max())):
-                    f = ft
-                    status = "ok"
-                    break
+                    stop = "xtol"
             else:
                 lam *= nu
                 nu *= 2.0
-        if fixed:
-            status = "ok"
-        return SolveResult(v=v, f=f, iters=it, status=status)
+        return SolveResult(v=v, f=f, iters=it, status=status, opt=opt)
 
 
 @register_solver(
