@@ -1,0 +1,234 @@
+"""The solver problem suite of ``codesign bench``: per-step problems where a solver has work.
+
+Problems are sampled over formulation × start (``zero``, ``warm``) × sub-problem (``full``,
+``LG``, ``L``) from two sources:
+
+- ``closed-loop``: the ``(v0, p)`` every solve of a real closed-loop run received (the study's
+  Example 1 cases by default, Gauss-Newton, the run's own start), out-of-band steps
+  (``full``, ``LG``) and in-band steps (``L``), warm iterates from the warm-start runs;
+- ``random``: random controllable plants (``nx ≤ 8``, ``nu ≤ 3``, ``N ≤ 8``, seeded) with
+  random data windows, the zero or a random warm iterate.
+
+Per sample and solver: wall time of the solve (median of ``repeat`` calls), iterations,
+final ``f``, ``opt`` (the KKT residual of :mod:`codesign.solvers`, recomputed for the
+compiled path from its answer), ``gap = f − f_ref`` and status. ``f_ref`` is the smaller of
+IPOPT at ``tol = 1e-12`` and the best ``f`` of any solver on that sample (UBS-20's minimiser
+is not unique and the problems are non-convex, so IPOPT alone is not always the tightest);
+``ref`` in each sample says which one it was.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = ["SuitePoint", "SUITE_SOLVERS", "closed_loop_points", "random_points", "run_suite",
+           "suite_table"]
+
+SUITE_SOLVERS = ("ipopt", "sqpmethod", "gauss-newton", "lm", "compiled")
+SUBPROBLEMS = ("full", "LG", "L")
+INITS = ("zero", "warm")
+#: the tight reference
+REF_OPTIONS = {"ipopt.tol": 1e-12, "ipopt.max_iter": 1000}
+
+
+@dataclass
+class SuitePoint:
+    """One sampled problem: the built problem, which sub-problem, its start and data."""
+
+    source: str
+    formulation: str
+    init: str
+    subproblem: str
+    problem: Any
+    v0: np.ndarray
+    p: np.ndarray
+
+
+def closed_loop_points(study: Any, formulation: str, init: str) -> list[SuitePoint]:
+    """Every solve's ``(v0, p)`` in one Gauss-Newton closed-loop run of ``study``."""
+    from codesign.controllers import make_controller
+    from codesign.simulate import simulate
+
+    ctrl = make_controller("imsmc", {"formulation": formulation, "init": init, "diagnostics": False},
+                           study.plant.nominal())
+    pts: list[SuitePoint] = []
+    for name, solver in ctrl.solvers.items():
+        orig = solver.solve
+
+        def grab(v0: np.ndarray, p: np.ndarray, _n: str = name, _o: Any = orig) -> Any:
+            pts.append(SuitePoint(f"closed-loop:{study.name}", formulation, init, _n,
+                                  ctrl.problem, np.array(v0, float), p.copy()))
+            return _o(v0, p)
+
+        solver.solve = grab  # type: ignore[method-assign]
+    simulate(study.plant, ctrl, study.x0, study.steps)
+    return pts
+
+
+def random_points(formulation: str, init: str, n: int, seed: int) -> list[SuitePoint]:
+    """``n`` problems on random controllable plants (nx 2…8, nu 1…3 ≤ nx − 1, N 1…8)."""
+    from codesign.plant import Plant
+    from codesign.problem import build_problem
+
+    rng = np.random.default_rng(seed)
+    out: list[SuitePoint] = []
+    while len(out) < n:
+        nx = int(rng.integers(2, 9))
+        nu = int(rng.integers(1, min(3, nx - 1) + 1))
+        N = int(rng.integers(1, 9))
+        A = rng.normal(size=(nx, nx)) / np.sqrt(nx)
+        B = np.vstack([np.zeros((nx - nu, nu)), np.eye(nu)])
+        try:
+            plant = Plant.from_data(A, B, warn=False)
+            prob = build_problem(plant.nominal(), N, formulation)
+        except Exception:  # noqa: BLE001 - an uncontrollable or unsupported draw: draw again
+            continue
+        lay = prob.layout
+        w = lay.pack_w(rng.normal(size=N), 0.5 * rng.normal(size=(nu, lay.n1)), 0.5)
+        p = lay.pack_p(rng.normal(size=(nx, N)), rng.normal(size=(nx, N)), rng.normal(size=(nu, N)),
+                       rng.normal(size=nu), 0.1 * rng.normal(size=nu), 0.01, w)
+        sub_name = SUBPROBLEMS[len(out) % 3]
+        sub = prob.subproblems.get(sub_name)
+        if sub is None:
+            continue
+        v0 = sub.restrict(w) if init == "warm" else np.zeros(sub.nv)
+        out.append(SuitePoint(f"random:nx={nx},nu={nu},N={N}", formulation, init, sub_name,
+                              prob, v0, p))
+    return out
+
+
+def _pick(points: list[SuitePoint], sub: str, n: int) -> list[SuitePoint]:
+    """``n`` points of sub-problem ``sub`` evenly spread along the runs."""
+    cand = [q for q in points if q.subproblem == sub]
+    if len(cand) <= n:
+        return cand
+    return [cand[i] for i in np.linspace(0, len(cand) - 1, n).round().astype(int)]
+
+
+def _solve_all(pt: SuitePoint, solvers: Sequence[str], repeat: int, cache: dict) -> dict[str, Any]:
+    from codesign.solvers import make_solver
+
+    sub = pt.problem.subproblems[pt.subproblem]
+    res: dict[str, Any] = {}
+    for name in solvers:
+        key = (id(pt.problem), pt.subproblem, name)
+        if key not in cache:
+            cache[key] = _CompiledSolver(sub) if name == "compiled" else make_solver(name, sub, {})
+        solver = cache[key]
+        r = solver.solve(pt.v0, pt.p)
+        ns = []
+        for _ in range(repeat):
+            t0 = time.perf_counter_ns()
+            solver.solve(pt.v0, pt.p)
+            ns.append(time.perf_counter_ns() - t0)
+        res[name] = {"us": float(np.median(ns)) / 1e3, "iters": int(r.iters), "f": float(r.f),
+                     "opt": float(r.opt), "status": r.status}
+    rkey = (id(pt.problem), pt.subproblem, "ref")
+    if rkey not in cache:
+        cache[rkey] = make_solver("ipopt", sub, REF_OPTIONS)
+    ref = cache[rkey].solve(pt.v0, pt.p)
+    finite = [(v["f"], n) for n, v in res.items() if math.isfinite(v["f"])]
+    best = min(finite) if finite else (math.nan, "")
+    if math.isfinite(ref.f) and not ref.f > best[0]:
+        f_ref, kind = ref.f, "ipopt-1e-12"
+    else:
+        f_ref, kind = best[0], f"best:{best[1]}"
+    for v in res.values():
+        v["gap"] = v["f"] - f_ref if math.isfinite(v["f"]) else math.nan
+        v["ref"] = kind
+    return res
+
+
+class _CompiledSolver:
+    """The compiled fixed-iteration Gauss-Newton solve (:class:`codesign.compiled.UnrolledSolve`,
+    ``COMPILED_ITERS`` iterations) with ``opt`` and status recomputed by the common criterion."""
+
+    def __init__(self, sub: Any) -> None:
+        from codesign.compiled import UnrolledSolve
+        from codesign.problem import FastFunction
+        from codesign.solvers import make_solver
+
+        self.unrolled = UnrolledSolve(sub, "gauss-newton", {}, COMPILED_ITERS)
+        self.fn = FastFunction(self.unrolled.function)
+        ref = make_solver("gauss-newton", sub, {})
+        self.gn, self.gtol = ref.lsq.gn, float(ref.options["gtol"])  # type: ignore[attr-defined]
+
+    def solve(self, v0: np.ndarray, p: np.ndarray) -> Any:
+        from codesign.solvers import SolveResult, stationary
+
+        v, f, ok = self.fn(v0, p)
+        v, f = v.copy(), float(f[0])
+        opt = float(self.gn(v, p)[3][0]) if ok[0] else math.nan
+        status = ("ok" if stationary(opt, f, self.gtol) else "fixed") if ok[0] else "nonfinite"
+        return SolveResult(v=v, f=f, iters=COMPILED_ITERS, status=status, opt=opt)
+
+
+#: iterations of the compiled path in the suite (the sweep's default fixed count)
+COMPILED_ITERS = 2
+
+
+def run_suite(
+    study_names: Sequence[str] = ("example1-case1", "example1-case2"),
+    formulations: Sequence[str] = ("paper", "regularized", "certified"),
+    inits: Sequence[str] = INITS,
+    solvers: Sequence[str] = SUITE_SOLVERS,
+    samples: int = 4,
+    repeat: int = 3,
+    seed: int = 11,
+) -> list[dict[str, Any]]:
+    """The suite's rows: one per formulation × start × sub-problem × solver, each with its
+    per-sample ``{us, iters, f, opt, gap, status, source, ref}`` and ``median_us``/``p95_us``."""
+    from codesign.study import load_study
+
+    studies = [load_study(s, warn=False) for s in study_names]
+    cache: dict = {}
+    rows: list[dict[str, Any]] = []
+    for form in formulations:
+        for init in inits:
+            loop_pts = [q for st in studies for q in closed_loop_points(st, form, init)]
+            rand = random_points(form, init, 3 * samples, seed)
+            for sub in SUBPROBLEMS:
+                pts = _pick(loop_pts, sub, samples) + [q for q in rand if q.subproblem == sub]
+                per: dict[str, list[dict[str, Any]]] = {s: [] for s in solvers}
+                for pt in pts:
+                    for name, v in _solve_all(pt, solvers, repeat, cache).items():
+                        per[name].append({**v, "source": pt.source})
+                for name in solvers:
+                    us = [x["us"] for x in per[name]]
+                    rows.append({
+                        "group": "suite", "formulation": form, "init": init, "subproblem": sub,
+                        "solver": name, "name": f"{form}/{init}/{sub}/{name}",
+                        "median_us": float(np.median(us)) if us else math.nan,
+                        "p95_us": float(np.percentile(us, 95)) if us else math.nan,
+                        "samples": per[name],
+                    })
+    return rows
+
+
+def suite_table(rows: list[dict[str, Any]]) -> str:
+    """Markdown: per solver × formulation over all samples, median µs, median iterations,
+    failure rate (status not ``ok``), median and max gap, max ``opt`` of the ``ok`` ones."""
+    lines = ["| solver | formulation | samples | median µs | median iters | not ok | "
+             "median gap | max gap | max opt (ok) |", "|---|---|---|---|---|---|---|---|---|"]
+    keys = sorted({(r["solver"], r["formulation"]) for r in rows if r["group"] == "suite"})
+    for solver, form in keys:
+        ss = [x for r in rows if r["group"] == "suite" and r["solver"] == solver
+              and r["formulation"] == form for x in r["samples"]]
+        if not ss:
+            continue
+        gaps = np.array([x["gap"] for x in ss], float)
+        oks = [x["opt"] for x in ss if x["status"] == "ok"]
+        fail = sum(x["status"] != "ok" for x in ss) / len(ss)
+        lines.append(
+            f"| {solver} | {form} | {len(ss)} | {np.median([x['us'] for x in ss]):.1f} | "
+            f"{np.median([x['iters'] for x in ss]):.0f} | {fail:.0%} | "
+            f"{np.nanmedian(gaps):.1e} | {np.nanmax(gaps):.1e} | "
+            f"{(max(oks) if oks else math.nan):.1e} |"
+        )
+    return "\n".join(lines)

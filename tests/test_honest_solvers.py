@@ -1,0 +1,157 @@
+"""Issue 14: one stationarity criterion for every solver, imsmc.reject, diagnostics batched."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from codesign.controllers import make_controller
+from codesign.errors import ConfigError
+from codesign.simulate import simulate
+from codesign.solvers import make_solver, stationary
+from codesign.study import load_study
+
+
+def _fd_grad(fun, v: np.ndarray, h: float = 1e-6) -> np.ndarray:
+    """Central finite differences of the objective (independent of CasADi's AD)."""
+    g = np.zeros_like(v)
+    for i in range(v.size):
+        e = np.zeros_like(v)
+        e[i] = h * max(1.0, abs(v[i]))
+        g[i] = (fun(v + e) - fun(v - e)) / (2 * e[i])
+    return g
+
+
+def _warm_points(k_max: int = 80):
+    """``(k, sub, v0, p)`` of every solve of a warm-start Gauss-Newton run of Example 1."""
+    st = load_study("example1-case1", warn=False)
+    ctrl = make_controller("imsmc", {"init": "warm", "diagnostics": False}, st.plant.nominal())
+    pts, k = [], [0]
+    for name, solver in ctrl.solvers.items():
+        orig = solver.solve
+
+        def grab(v0, p, _n=name, _o=orig):
+            pts.append((k[0], _n, np.array(v0, float), p.copy()))
+            return _o(v0, p)
+
+        solver.solve = grab
+    orig_step = ctrl.step
+
+    def step(kk, x):
+        k[0] = kk
+        return orig_step(kk, x)
+
+    ctrl.step = step
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")
+        simulate(st.plant, ctrl, st.x0, k_max)
+    return ctrl, pts
+
+
+@pytest.fixture(scope="module")
+def warm():
+    return _warm_points()
+
+
+@pytest.mark.parametrize("solver", ["gauss-newton", "lm", "ipopt", "sqpmethod"])
+def test_opt_matches_finite_differences(warm, solver: str) -> None:
+    """opt = ‖∇f‖∞ on the unconstrained paper problem, checked against central differences of
+    the objective; and status ok ⇔ the criterion on that independent value."""
+    ctrl, pts = warm
+    checked = 0
+    for _, name, v0, p in pts[10::7]:
+        sub = ctrl.problem.subproblems[name]
+        res = make_solver(solver, sub, {}).solve(v0, p)
+        if not np.isfinite(res.v).all():
+            continue
+        obj = sub.functions["objective"]
+        fd = _fd_grad(lambda v: float(obj(v, p)), res.v)
+        scale = max(1.0, float(np.abs(fd).max()))
+        assert res.opt == pytest.approx(float(np.abs(fd).max()), abs=1e-4 * scale)
+        if abs(res.opt - float(np.abs(fd).max())) < 1e-3 * res.opt:
+            assert res.success == stationary(float(np.abs(fd).max()), res.f, 1e-6 if solver in (
+                "ipopt", "sqpmethod") else 1e-10)
+        checked += 1
+    assert checked >= 5
+
+
+def test_gauss_newton_false_ok_reproducer_is_not_ok(warm) -> None:
+    """Issue 14: from the warm start at k = 60 Gauss-Newton stopped at 'predicted decrease at
+    round-off' with ‖Jᵀr‖ large and returned ok, even with gtol = xtol = 0."""
+    ctrl, pts = warm
+    at60 = [q for q in pts if q[0] == 60]
+    assert at60, "no solve at k = 60"
+    for _, name, v0, p in at60:
+        sub = ctrl.problem.subproblems[name]
+        res = make_solver("gauss-newton", sub, {"gtol": 0.0, "xtol": 0.0}).solve(v0, p)
+        assert res.status != "ok" or res.opt == 0.0
+        dflt = make_solver("gauss-newton", sub, {}).solve(v0, p)
+        assert dflt.success == (dflt.opt <= 1e-10 * max(1.0, dflt.f))
+    # and across the whole run no solver result is ok with a large opt
+    for _, name, v0, p in pts:
+        r = make_solver("gauss-newton", ctrl.problem.subproblems[name], {}).solve(v0, p)
+        assert not r.success or r.opt <= 1e-10 * max(1.0, r.f)
+
+
+def _run(params: dict, steps: int = 200):
+    st = load_study("example1-case1", warn=False)
+    ctrl = make_controller("imsmc", params, st.plant.nominal())
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")
+        return ctrl, simulate(st.plant, ctrl, st.x0, steps)
+
+
+def test_reject_ill_posed_counts_and_falls_back() -> None:
+    _, base = _run({})
+    assert base.summary["ill_posed_steps"] > 0 and "rejected_steps" not in base.summary
+    _, tr = _run({"reject": ["ill_posed"]})
+    n = tr.summary["rejected_steps"]
+    assert n > 0
+    rej = [s for s in tr.extra["status"] if "rejected_ill_posed" in s]
+    assert len(rej) == n
+    assert tr.summary["fallback_steps"] >= n
+    # a rejected step keeps the previous (L, G, mu0): the fallback flag is set on it
+    fb = np.array(tr.extra["fallback"])
+    st = np.array(["rejected" in s for s in tr.extra["status"]])
+    assert fb[st].all()
+
+
+def test_reject_opt_rejects_fixed_budget_steps_only() -> None:
+    _, tr = _run({"solver_options": {"fixed_iters": 1}, "reject": ["opt"]}, steps=60)
+    opt = np.array(tr.extra["opt"], float)
+    rejected = np.array(["rejected_opt" in s for s in tr.extra["status"]])
+    assert tr.summary["rejected_steps"] == rejected.sum()
+    # every step whose last solve was not stationary is rejected; stationary ones are not
+    assert rejected.sum() > 0 and (opt[~rejected] <= 1e-10 * np.maximum(
+        1, np.abs(np.array(tr.extra["J"], float)[~rejected])) + 1).all()
+
+
+@pytest.mark.parametrize("bad", [["ill_posed", "nope"], "ill_posed", [1]])
+def test_reject_bad_value_is_one_line_error(bad) -> None:
+    from codesign.controllers.imsmc import ImsmcConfig
+    from codesign.params import parse_params
+
+    with pytest.raises(ConfigError) as exc:
+        parse_params(ImsmcConfig, {"reject": bad}, prefix="imsmc")
+    msg = str(exc.value)
+    assert "imsmc.reject" in msg and "\n" not in msg and "ill_posed" in msg
+
+
+@pytest.mark.parametrize("params", [{}, {"init": "warm"}, {"formulation": "regularized"},
+                                    {"formulation": "bounded-g", "solver": "ipopt"}])
+def test_batched_diagnostics_equal_per_step(params: dict) -> None:
+    """The diagnostics computed after the run equal the per-step reference at every step."""
+    ctrl, tr = _run(params, steps=120)
+    subs = ctrl.problem.subproblems
+    for k, (sub, w_at, p, w_used) in enumerate(ctrl._diag_points):
+        d = ctrl._diag(subs[sub], w_at, p, w_used)
+        assert tr.extra["jac_rank"][k] == d.jac_rank
+        c = tr.extra["jac_cond"][k]
+        assert (math.isnan(c) and math.isnan(d.jac_cond)) or c == pytest.approx(d.jac_cond, rel=1e-9)
+        assert tr.extra["G_norm"][k] == d.G_norm
+        assert tr.extra["unattained"][k] == int(d.unattained)
+        assert tr.extra["ill_posed"][k] == int(d.ill_posed)
+    assert tr.summary["ill_posed_steps"] == sum(tr.extra["ill_posed"])
