@@ -67,8 +67,12 @@ def closed_loop_points(study: Any, formulation: str, init: str) -> list[SuitePoi
             return _o(v0, p)
 
         solver.solve = grab  # type: ignore[method-assign]
-    simulate(study.plant, ctrl, study.x0, study.steps)
+    simulate(study.plant, ctrl, study.x0, min(study.steps, MAX_LOOP_STEPS))
     return pts
+
+
+#: closed-loop steps a suite run samples from (Example 1's transient and its in-band tail)
+MAX_LOOP_STEPS = 200
 
 
 def random_points(formulation: str, init: str, n: int, seed: int) -> list[SuitePoint]:
