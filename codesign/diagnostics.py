@@ -240,23 +240,36 @@ class StepDiagnoser:
             dec = (Jt[:, 1:] < Jt[:, :-1]).all(axis=1)
             total = Jt[:, 0] - Jt[:, -1] > 1e-6 * Jt[:, 0] + 1e-15
             ray[idx] = feas[:, 1:].all(axis=1) & dec & total
-        mats: list[tuple[np.ndarray, np.ndarray]] = [
-            self._pieces(subs[k], W[k], Jr[k], g[k], Jg[k]) if finite[k] else (np.zeros((0, 0)),) * 2
+        tol = ACTIVE_TOL * (1.0 + np.abs(Wf))
+        at_bound = (Wf <= self._lbw + tol) | (Wf >= self._ubw - tol)
+        gtol = ACTIVE_TOL * (1.0 + np.abs(g))
+        active = (g <= self._lbg + gtol) | (g >= self._ubg - gtol)
+        rank = np.full(K, -1)
+        cond = np.full(K, math.nan)
+        flat = np.zeros(K, dtype=bool)
+        groups: dict[tuple[str, bytes, bytes], list[int]] = {}
+        for k in np.flatnonzero(finite):
+            free = subs[k].free
+            key = (subs[k].name, at_bound[k, free].tobytes(), active[k].tobytes())
+            groups.setdefault(key, []).append(int(k))
+        for ids in groups.values():
+            sub, k0 = subs[ids[0]], ids[0]
+            free = sub.free
+            cols = free[~at_bound[k0, free]]
+            A = Jr[ids][:, :, free]
+            if self.has_residual:
+                rank[ids], cond[ids] = _summaries(A)
+            stacked = np.concatenate([Jr[ids][:, :, cols], Jg[ids][:, active[k0]][:, :, cols]], axis=1)
+            same = cols.size == free.size and stacked.shape == A.shape
+            srank = rank[ids] if same and self.has_residual else _summaries(stacked)[0]
+            flat[ids] = srank < cols.size
+        G_norm = [math.sqrt(float(r @ r)) for r in W_used[:, self._sl_G]]  # = np.linalg.norm
+        return [
+            StepDiagnostics(int(rank[k]), float(cond[k]), float(G_norm[k]), bool(ray[k]),
+                            bool(ray[k] or flat[k]))
+            if finite[k] else StepDiagnostics(-1, math.nan, float(G_norm[k]), False, False)
             for k in range(K)
         ]
-        sv = _stacked_svd([m for pair in mats for m in pair])
-        out = []
-        for k in range(K):
-            G_norm = float(np.linalg.norm(W_used[k, self._sl_G]))
-            if not finite[k]:
-                out.append(StepDiagnostics(-1, math.nan, G_norm, False, False))
-                continue
-            A, stacked = mats[k]
-            rank, cond = singular_summary(A, sv[2 * k]) if self.has_residual else (-1, math.nan)
-            srank, _ = singular_summary(stacked, sv[2 * k + 1])
-            r = bool(ray[k])
-            out.append(StepDiagnostics(rank, cond, G_norm, r, r or srank < stacked.shape[1]))
-        return out
 
 
 def _scale_rows(W: np.ndarray, layout: Layout, t: float) -> np.ndarray:
@@ -268,18 +281,21 @@ def _scale_rows(W: np.ndarray, layout: Layout, t: float) -> np.ndarray:
     return out
 
 
-def _stacked_svd(mats: list[np.ndarray]) -> list[np.ndarray | None]:
-    """Singular values of each matrix, one ``np.linalg.svd`` per distinct shape."""
-    out: list[np.ndarray | None] = [None] * len(mats)
-    by_shape: dict[tuple[int, int], list[int]] = {}
-    for i, m in enumerate(mats):
-        if m.shape[0] and m.shape[1]:
-            by_shape.setdefault(m.shape, []).append(i)
-    for ids in by_shape.values():
-        s = np.linalg.svd(np.stack([mats[i] for i in ids]), compute_uv=False)
-        for i, row in zip(ids, s, strict=True):
-            out[i] = row
-    return out
+def _summaries(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`singular_summary` of each ``m × n`` matrix of the stack ``M`` (one SVD call)."""
+    K, m, n = M.shape
+    if n == 0:
+        return np.zeros(K, dtype=int), np.ones(K)
+    sv = np.zeros((K, n))
+    if m:
+        s = np.linalg.svd(M, compute_uv=False)
+        sv[:, : s.shape[1]] = s
+    smax = sv.max(axis=1)
+    rank = (sv > max(m, n) * np.finfo(float).eps * smax[:, None]).sum(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cond = np.where(rank == n, smax / sv.min(axis=1), math.inf)
+    pos = smax > 0
+    return np.where(pos, rank, 0), np.where(pos, cond, math.inf)
 
 
 class StepRejecter:

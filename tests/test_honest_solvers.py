@@ -159,3 +159,37 @@ def test_batched_diagnostics_equal_per_step(params: dict) -> None:
         assert tr.extra["unattained"][k] == int(d.unattained)
         assert tr.extra["ill_posed"][k] == int(d.ill_posed)
     assert tr.summary["ill_posed_steps"] == sum(tr.extra["ill_posed"])
+
+
+@pytest.mark.parametrize("args", [["--samples", "0"], ["--init", "hot"], ["--solvers", "foo"],
+                                  ["--formulation", "nope"], ["--study", "nope"],
+                                  ["--init", ""]])
+def test_bench_flags_bad_values_exit_2_one_line(args: list[str]) -> None:
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "codesign.cli", "bench", "--suite-only", *args],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and args[0] in lines[0] and "Traceback" not in r.stderr
+
+
+def test_suite_row_schema() -> None:
+    from codesign.bench_suite import run_suite, suite_table
+
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")
+        rows = run_suite(study_names=("example1-case1",), formulations=("paper",),
+                         inits=("warm",), solvers=("gauss-newton", "ipopt", "compiled"),
+                         samples=1, repeat=1)
+    assert {(r["subproblem"], r["solver"]) for r in rows} == {
+        (s, v) for s in ("full", "LG", "L") for v in ("gauss-newton", "ipopt", "compiled")}
+    for r in rows:
+        assert r["group"] == "suite" and r["formulation"] == "paper" and r["init"] == "warm"
+        assert r["samples"] and r["median_us"] <= r["p95_us"] + 1e-9
+        for x in r["samples"]:
+            assert set(x) >= {"us", "iters", "f", "opt", "gap", "status", "ref"}
+            assert x["status"] != "ok" or x["opt"] <= 1e-6 * max(1.0, abs(x["f"]))
+            assert not x["gap"] < -1e-9 * max(1.0, abs(x["f"]))  # the reference is the best f
+    assert "| gauss-newton | paper |" in suite_table(rows)

@@ -61,7 +61,10 @@ def _check(args: argparse.Namespace) -> dict:
         except SolverError:
             raise ConfigError("--solvers", f"unknown solver {s!r}") from None
     for s in studies:
-        load_study(s, warn=False)
+        try:
+            load_study(s, warn=False)
+        except ConfigError as exc:
+            raise ConfigError("--study", exc.expected) from None
     return {"study_names": studies, "formulations": forms, "inits": inits, "solvers": solvers,
             "samples": args.samples}
 

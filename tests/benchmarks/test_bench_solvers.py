@@ -117,3 +117,31 @@ def _scaling(benchmark, plant, N: int) -> None:  # noqa: ANN001
     v0 = np.zeros(sub.nv)
     assert solver.solve(v0, p).success
     assert benchmark(solver.solve, v0, p).success
+
+
+# --- the problem suite (codesign.bench_suite): warm closed-loop points, accuracy in extra_info
+
+
+@pytest.fixture(scope="module")
+def suite_points():  # noqa: ANN201
+    from codesign.bench_suite import _pick, closed_loop_points
+
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")
+        pts = closed_loop_points(load_study("example1-case1", warn=False), "regularized", "warm")
+    return {sub: _pick(pts, sub, 1)[0] for sub in ("full", "L")}
+
+
+@pytest.mark.parametrize("sub", ["full", "L"])
+@pytest.mark.parametrize("name", ["ipopt", "gauss-newton", "lm", "compiled"])
+def test_suite_point(benchmark, suite_points, sub: str, name: str) -> None:  # noqa: ANN001
+    from codesign.bench_suite import REF_OPTIONS, _CompiledSolver
+
+    pt = suite_points[sub]
+    sp = pt.problem.subproblems[sub]
+    solver = _CompiledSolver(sp) if name == "compiled" else make_solver(name, sp, {})
+    ref = make_solver("ipopt", sp, REF_OPTIONS).solve(pt.v0, pt.p)
+    res = benchmark(solver.solve, pt.v0, pt.p)
+    benchmark.extra_info.update({"iterations": res.iters, "f": res.f, "opt": res.opt,
+                                 "gap": res.f - ref.f, "status": res.status})
+    assert res.usable and np.isfinite(res.opt)
