@@ -68,7 +68,7 @@ def test_opt_matches_finite_differences(warm, solver: str) -> None:
         if not np.isfinite(res.v).all():
             continue
         obj = sub.functions["objective"]
-        fd = _fd_grad(lambda v: float(obj(v, p)), res.v)
+        fd = _fd_grad(lambda v, obj=obj, p=p: float(obj(v, p)), res.v)
         scale = max(1.0, float(np.abs(fd).max()))
         assert res.opt == pytest.approx(float(np.abs(fd).max()), abs=1e-4 * scale)
         if abs(res.opt - float(np.abs(fd).max())) < 1e-3 * res.opt:

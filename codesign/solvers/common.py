@@ -44,7 +44,8 @@ def _projected_gradient(sub: SubProblem, grad: ca.SX) -> ca.SX:
 def kkt_function(sub: SubProblem) -> ca.Function:
     """``kkt(v, p, lam_g, lam_x) → (f, opt)`` for an NLP solver's answer: ``opt`` =
     ``max(‖∇f + ∂gᵀλ_g + λ_x‖∞, violation, max min(|λ|, distance to its bound))`` (CasADi's
-    sign convention; the complementarity term is the natural residual ``min(|λ|, s)``); the bound-free, constraint-free case is ``‖∇f‖∞``."""
+    sign convention; the complementarity term is the natural residual ``min(|λ|, s)``); the
+    bound-free, constraint-free case is ``‖∇f‖∞``."""
     v, p = sub.v, sub.p
     lam_g = ca.SX.sym("lam_g", sub.g.numel())
     lam_x = ca.SX.sym("lam_x", sub.nv)
