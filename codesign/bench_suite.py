@@ -76,13 +76,16 @@ MAX_LOOP_STEPS = 200
 
 
 def random_points(formulation: str, init: str, n: int, seed: int) -> list[SuitePoint]:
-    """``n`` problems on random controllable plants (nx 2…8, nu 1…3 ≤ nx − 1, N 1…8)."""
+    """``n`` problems on random controllable plants (nx 2…8, nu 1…3 ≤ nx − 1, N 1…8), the
+    formulation's sub-problems in turn (at most ``20 n`` draws)."""
     from codesign.plant import Plant
     from codesign.problem import build_problem
 
     rng = np.random.default_rng(seed)
     out: list[SuitePoint] = []
-    while len(out) < n:
+    draws = 0
+    while len(out) < n and draws < 20 * n:
+        draws += 1
         nx = int(rng.integers(2, 9))
         nu = int(rng.integers(1, min(3, nx - 1) + 1))
         N = int(rng.integers(1, 9))
@@ -97,10 +100,9 @@ def random_points(formulation: str, init: str, n: int, seed: int) -> list[SuiteP
         w = lay.pack_w(rng.normal(size=N), 0.5 * rng.normal(size=(nu, lay.n1)), 0.5)
         p = lay.pack_p(rng.normal(size=(nx, N)), rng.normal(size=(nx, N)), rng.normal(size=(nu, N)),
                        rng.normal(size=nu), 0.1 * rng.normal(size=nu), 0.01, w)
-        sub_name = SUBPROBLEMS[len(out) % 3]
-        sub = prob.subproblems.get(sub_name)
-        if sub is None:
-            continue
+        names = [s for s in SUBPROBLEMS if s in prob.subproblems]  # LG only where μ0 is clipped
+        sub_name = names[len(out) % len(names)]
+        sub = prob.subproblems[sub_name]
         v0 = sub.restrict(w) if init == "warm" else np.zeros(sub.nv)
         out.append(SuitePoint(f"random:nx={nx},nu={nu},N={N}", formulation, init, sub_name,
                               prob, v0, p))
@@ -196,7 +198,7 @@ def run_suite(
     for form in formulations:
         for init in inits:
             loop_pts = [q for st in studies for q in closed_loop_points(st, form, init)]
-            rand = random_points(form, init, 3 * samples, seed)
+            rand = random_points(form, init, samples, seed)
             for sub in SUBPROBLEMS:
                 pts = _pick(loop_pts, sub, samples) + [q for q in rand if q.subproblem == sub]
                 per: dict[str, list[dict[str, Any]]] = {s: [] for s in solvers}
