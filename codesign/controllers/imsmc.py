@@ -18,8 +18,11 @@ stall, or a point outside a formulation's hard constraints: ``infeasible``) is r
 ``status``; the step then keeps the previous step's ``(L, G, μ0)`` (fallback) and the run's
 summary counts it. With ``diagnostics`` on, each step also records the well-posedness
 diagnostics of :mod:`codesign.diagnostics` (``jac_rank``, ``jac_cond``, ``G_norm``,
-``unattained``, ``ill_posed``). Problem, Functions and solver objects are built
-once, in the constructor.
+``unattained``, ``ill_posed``), computed for the whole run after it (``finish_columns``).
+``opt`` is the largest KKT residual of the step's solves (:mod:`codesign.solvers`). ``reject``
+names flags (``ill_posed``, ``unattained``, ``opt``) that turn a solved step into a fallback,
+counted as ``rejected_steps``. Problem, Functions and solver objects are built once, in the
+constructor.
 """
 
 from __future__ import annotations
