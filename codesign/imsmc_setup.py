@@ -20,6 +20,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from codesign.diagnostics import REJECT_FLAGS
 from codesign.formulation import formulation_spec, parse_formulation_params
 from codesign.params import (
     int_at_least,
@@ -40,6 +41,15 @@ __all__ = ["COUNT_KEYS", "ImsmcConfig", "ImsmcSetup", "imsmc_summary", "sliding_
 
 #: per-run step counters of both loops, in the order metrics.json lists them
 COUNT_KEYS = ("fallback_steps", "in_band_steps", "mu0_clipped_steps", "resolve_steps")
+
+
+def reject_flags_error(v: Any) -> str | None:
+    """Why ``v`` is not a list of :data:`codesign.diagnostics.REJECT_FLAGS`, or ``None``."""
+    known = ", ".join(REJECT_FLAGS)
+    if not isinstance(v, list | tuple) or not all(isinstance(x, str) for x in v):
+        return f"expected a list of flags from {known}"
+    bad = [x for x in v if x not in REJECT_FLAGS]
+    return f"unknown flag {bad[0]!r} (known: {known})" if bad else None
 
 
 def is_bool(v: Any) -> str | None:
@@ -84,6 +94,11 @@ class ImsmcConfig:
     )
     diagnostics: bool = param(
         True, is_bool, "record per-step well-posedness diagnostics (codesign.diagnostics)"
+    )
+    reject: Any = param(
+        (),
+        reject_flags_error,
+        "flags that reject a solved step like a failed solve (fallback): " + ", ".join(REJECT_FLAGS),
     )
 
     def validate(self, prefix: str) -> None:
