@@ -212,7 +212,7 @@ def imsmc_summary(
     final_w : numpy.ndarray
         The decision vector after the last step (``w0`` when no step ran).
     counts : mapping
-        The :data:`COUNT_KEYS` step counters.
+        The :data:`COUNT_KEYS` step counters (and ``rejected_steps`` when ``reject`` is set).
     status_counts : mapping
         Steps per solve status (``ok``, ``<sub>:<status>``).
     iterations : int
@@ -229,7 +229,7 @@ def imsmc_summary(
     """
     _, G, mu0 = layout.unpack_w(final_w)
     return {
-        **{k: int(counts[k]) for k in COUNT_KEYS},
+        **{k: int(counts[k]) for k in (*COUNT_KEYS, "rejected_steps") if k in counts},
         "status_counts": dict(sorted(status_counts.items())),
         "solver_iterations": int(iterations),
         "max_abs_G": float(max_abs_G),
