@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from codesign.controllers.base import CONTROLLERS, make_controller
+from codesign.controllers.base import CONTROLLERS, Controller, make_controller
 from codesign.formulation import FORMULATIONS
 from codesign.metrics import MetricsConfig, MetricSettings, compute_metrics
 from codesign.plant import Plant
@@ -18,8 +18,8 @@ from codesign.solvers import SOLVERS
 from codesign.study import Study
 
 __all__ = [
-    "ControllerRun", "Comparison", "compare_controllers", "plugin_modules", "run_controller", "run_on_plant",
-    "run_study",
+    "ControllerRun", "Comparison", "build_controllers", "compare_controllers", "plugin_modules", "run_controller",
+    "run_on_plant", "run_study",
 ]
 
 
@@ -61,6 +61,7 @@ def run_on_plant(
     context: Mapping[str, Any] | None = None,
     divergence: float = DIVERGENCE_THRESHOLD,
     options: SimulatorOptions | None = None,
+    controller: Controller | None = None,
 ) -> ControllerRun:
     """Build controller ``name`` on ``plant``'s nominal model, simulate it, measure it.
 
@@ -84,6 +85,9 @@ def run_on_plant(
         Divergence threshold on ``‖x‖``.
     options : SimulatorOptions, optional
         Actuator saturation and measurement noise.
+    controller : Controller, optional
+        Already built from ``params`` on ``plant.nominal()`` (:func:`run_study` builds every
+        controller before the first run); built here when not given.
 
     Returns
     -------
@@ -91,7 +95,8 @@ def run_on_plant(
         The trajectory and its metrics.
     """
     opts = options or SimulatorOptions()
-    controller = make_controller(name, params, plant.nominal(), context)
+    if controller is None:
+        controller = make_controller(name, params, plant.nominal(), context)
     traj = simulate(plant, controller, np.asarray(x0, dtype=float), steps, divergence=divergence, options=opts)
     m = compute_metrics(traj, MetricSettings.from_config(metrics or MetricsConfig(), plant.disturbance))
     m.update(traj.summary)
@@ -100,7 +105,7 @@ def run_on_plant(
     return ControllerRun(name=name, trajectory=traj, metrics=m, modules=plugin_modules(name, traj.params))
 
 
-def run_controller(study: Study, name: str) -> ControllerRun:
+def run_controller(study: Study, name: str, controller: Controller | None = None) -> ControllerRun:
     """Run one of a study's controllers.
 
     Parameters
@@ -109,6 +114,8 @@ def run_controller(study: Study, name: str) -> ControllerRun:
         A validated study.
     name : str
         The controller's name.
+    controller : Controller, optional
+        Already built from the study (:func:`build_controllers`).
 
     Returns
     -------
@@ -117,8 +124,30 @@ def run_controller(study: Study, name: str) -> ControllerRun:
     """
     return run_on_plant(
         study.plant, name, study.controller_params.get(name), study.x0, study.steps, study.metrics,
-        study.context(), study.divergence, study.simulator,
+        study.context(), study.divergence, study.simulator, controller,
     )
+
+
+def build_controllers(study: Study, controllers: Sequence[str] | None = None) -> dict[str, Controller]:
+    """Build a study's controllers on its nominal model, so that an error any of them raises
+    when built (a solver that cannot take a formulation, an infeasible LMI) comes before the
+    first simulation; each is built once and then run.
+
+    Parameters
+    ----------
+    study : Study
+        A validated study.
+    controllers : sequence of str, optional
+        Which controllers (default: the study's list).
+
+    Returns
+    -------
+    dict of str to Controller
+        One built controller per name, in order.
+    """
+    model, context = study.plant.nominal(), study.context()
+    names = controllers or study.controllers
+    return {n: make_controller(n, study.controller_params.get(n), model, context) for n in names}
 
 
 def plugin_modules(controller: str, params: Mapping[str, Any]) -> dict[str, str]:
@@ -166,10 +195,11 @@ def run_study(
         One run per controller, in order.
     """
     out: dict[str, ControllerRun] = {}
-    for name in controllers or study.controllers:
+    built = build_controllers(study, controllers)  # every build-time error before the first run
+    for name, controller in built.items():
         if progress is not None:
             progress(name)
-        out[name] = run_controller(study, name)
+        out[name] = run_controller(study, name, controller)
     return out
 
 

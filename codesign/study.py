@@ -358,7 +358,9 @@ def build_study(data: Mapping[str, Any], warn: bool = True) -> Study:
         table = data.get(name, {})
         if not isinstance(table, Mapping):
             raise ConfigError(name, "expected a table of controller parameters")
-        parse_params(CONTROLLERS[name].config, table, prefix=name)  # fail early, before any run
+        config = parse_params(CONTROLLERS[name].config, table, prefix=name)  # fail early, before any run
+        if name in ctrl and (check := getattr(config, "check_model", None)) is not None:
+            check(name, plant.nominal())  # checks that need the model (lqr's DARE), before any run
         params[name] = dict(table)
     if isinstance(window := params.get("imsmc", {}).get("N"), int):
         limits.check("imsmc.N", window, "imsmc.N")

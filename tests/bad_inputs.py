@@ -72,6 +72,7 @@ NAMES = "names are data, output targets"
 LIMITS = "sizes beyond their limits (raise with --limit NAME=N)"
 SWEEP = "sweep store and axes"
 DASK = "Dask scheduler address"
+PRACTITIONER = "lqr and mpc: model, weights, horizon, bounds (checked for every listed controller before any run)"
 NAME_RULE = "expected 1-64 letters, digits, '.', '_' or '-', starting with a letter or digit (a name, not a path)"
 
 CATALOGUE: tuple[BadInput, ...] = (
@@ -149,6 +150,41 @@ CATALOGUE: tuple[BadInput, ...] = (
         "lmi: Lemma 1 LMI (UBS-8) not solved accurately by SCS (status …); "
         "the plant's uncertainty may be too large for a robust surface",
     ),
+    # --- lqr and mpc (a non-stabilisable pair is uncontrollable: Assumption 2's check refuses it first)
+    _run("example1-case1", "--controllers", "lqr", "--set", "plant.A=[[1.5, 0, 0], [0, 0.5, 0], [0, 0, 0.5]]",
+         message="plant.A, plant.B: expected a controllable pair (Assumption 2); controllability rank 1 < 3",
+         category=PRACTITIONER),
+    _run("example1-case1", "--controllers", "lqr", "--set", "plant.A=[[1, 1, 0], [0, 1, 1], [0, 0, 1]]",
+         "--set", "lqr.Q=0", message="lqr.Q: expected (A, Q) detectable: the LQR loop has spectral radius 1",
+         category=PRACTITIONER),
+    _run("example1-case1", "--controllers", "lqr", "--set", "lqr.Q=-1",
+         message="lqr.Q: expected a positive semidefinite matrix (smallest eigenvalue -1)", category=PRACTITIONER),
+    _run("example1-case1", "--controllers", "mpc", "--set", "mpc.Q=[[1, 0, 0], [0, 1, 0], [0, 0, -1]]",
+         message="mpc.Q: expected a positive semidefinite matrix (smallest eigenvalue -1)", category=PRACTITIONER),
+    _run("example1-case1", "--controllers", "lqr", "--set", "lqr.Q=[[1, 2, 0], [0, 1, 0], [0, 0, 1]]",
+         message="lqr.Q: expected a symmetric matrix", category=PRACTITIONER),
+    _run("example1-case1", "--controllers", "lqr", "--set", "lqr.R=0",
+         message="lqr.R: expected a positive definite matrix (smallest eigenvalue 0)", category=PRACTITIONER),
+    _run("example1-case1", "--controllers", "mpc", "--set", "mpc.R=-2",
+         message="mpc.R: expected a positive definite matrix (smallest eigenvalue -2)", category=PRACTITIONER),
+    _run("example1-case1", "--controllers", "mpc", "--set", "mpc.H=0",
+         message="mpc.H: expected an integer >= 1, got 0", category=PRACTITIONER),
+    _run("example1-case1", "--controllers", "mpc", "--set", "mpc.H=2.5",
+         message="mpc.H: expected an integer >= 1, got 2.5", category=PRACTITIONER),
+    _run("example1-case1", "--controllers", "mpc", "--set", "mpc.u_min=5", "--set", "mpc.u_max=-5",
+         message="mpc.u_min: expected u_min <= u_max (infeasible bounds), got 5 > -5", category=PRACTITIONER),
+    _run("example1-case1", "--controllers", "robust,lqr", "--set", "lqr.Q=[1, 2]",
+         message="lqr.Q: expected a scalar, 3 diagonal entries or a 3x3 matrix, got shape (2,)",
+         category=PRACTITIONER),
+    _run("example1-case1", "--controllers", "lqr", "--set", "lqr.R=[[1, 0], [0, 1]]",
+         message="lqr.R: expected a scalar, 1 diagonal entries or a 1x1 matrix, got shape (2, 2)",
+         category=PRACTITIONER),
+    _run("example1-case1", "--controllers", "robust,mpc", "--set", "mpc.u_min=[-1, -2]",
+         message="mpc.u_min: expected a number or a list of 1 (one per input), got 2 values", category=PRACTITIONER),
+    BadInput(PRACTITIONER, ("sweep", "example1-case1", "--store", "{tmp}/s.db", "--controllers", "lqr,mpc",
+                            "--vary", "mpc.H=5,0"), "mpc.H: expected an integer >= 1, got 0"),
+    BadInput(PRACTITIONER, ("sweep", "example1-case1", "--store", "{tmp}/s.db", "--controllers", "lqr",
+                            "--vary", "lqr.R=0.1,0"), "lqr.R: expected a positive definite matrix (smallest eigenvalue 0)"),
     # --- unknown names and keys
     _run("example9", message="study: unknown study 'example9' (built-ins: …; or a .toml path)", category=UNKNOWN),
     _run(

@@ -170,3 +170,27 @@ def test_cli_runs_lqr_and_mpc_with_the_paper_controllers(tmp_path) -> None:  # n
     for name in ("lqr", "mpc", "robust"):
         assert (out / f"{name}.csv").is_file()
     assert (out / "mpc.timing.csv").is_file()
+
+
+@pytest.mark.parametrize(
+    ("controllers", "override", "field"),
+    [
+        ("robust,lqr", "lqr.Q=[1, 2]", "lqr.Q"),  # a model-size check: when the study is built
+        ("robust,mpc", "mpc.u_min=[-1, -2]", "mpc.u_min"),
+        ("lqr,robust", "robust.G=[[0.1, 0.2, 0.3]]", "robust.G"),  # a build-time check: before the first run
+    ],
+)
+def test_no_controller_runs_before_every_listed_one_is_checked(
+    controllers: str, override: str, field: str, tmp_path, monkeypatch, capsys  # noqa: ANN001
+) -> None:
+    import codesign.runner
+
+    def must_not_run(*a, **k):  # noqa: ANN002, ANN003, ANN202
+        raise AssertionError("a controller ran before every listed controller was checked")
+
+    monkeypatch.setattr(codesign.runner, "simulate", must_not_run)
+    argv = ["run", "example1-case1", "--controllers", controllers, "--set", override, "--out", str(tmp_path / "o"),
+            "--no-plot"]
+    assert main(argv) == 2
+    assert capsys.readouterr().err.strip().startswith(f"codesign: error: {field}:")
+

@@ -9,7 +9,8 @@ nominal model ``x(k+1) = A x(k) + B u(k)`` (no ``Δ``, no ``f``)::
 The sliding variable ``s = Ḡ x`` (``G`` as the SMC laws, Lemma 1 by default) is reported
 for the figures only; the law does not use it.
 
-Bad input is refused before the run with the field named: ``Q`` not symmetric positive
+Bad input is refused before any run of the study with the field named (:meth:`LQRConfig.check_model`,
+called when the study is built): ``Q`` not symmetric positive
 semidefinite, ``R`` not symmetric positive definite, ``(A, B)`` not stabilisable (PBH test),
 ``(A, Q)`` with an undetectable mode (the DARE has no stabilising solution).
 :func:`weight_matrix` and :func:`dare_gain` serve :mod:`codesign.controllers.mpc` too.
@@ -30,7 +31,7 @@ from codesign.params import one_of, param
 from codesign.plant import NominalModel
 from codesign.surface import gbar, resolve_surface
 
-__all__ = ["LQRConfig", "LQR", "weight_matrix", "check_stabilisable", "dare_gain", "is_weight"]
+__all__ = ["LQRConfig", "LQR", "weight_matrix", "check_stabilisable", "dare_gain", "lqr_design", "is_weight"]
 
 #: eigenvalue tolerance of the definiteness and PBH tests, relative to the matrix's scale
 TOL = 1e-9
@@ -150,6 +151,29 @@ def dare_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, field:
     return P, K
 
 
+def lqr_design(config: Any, model: NominalModel, prefix: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The weights at the model's size and the DARE design: every check that needs the model
+    (shapes, definiteness, stabilisability, detectability), a few milliseconds.
+
+    Parameters
+    ----------
+    config
+        An :class:`LQRConfig` or :class:`codesign.controllers.mpc.MPCConfig` (its ``Q``, ``R``).
+    model
+        The nominal model.
+    prefix
+        The controller's name, for errors (``lqr``).
+
+    Returns
+    -------
+    tuple of ndarray
+        ``(Q, R, P, K)``.
+    """
+    Q = weight_matrix(config.Q, model.nx, f"{prefix}.Q", definite=False)
+    R = weight_matrix(config.R, model.nu, f"{prefix}.R", definite=True)
+    return (Q, R, *dare_gain(model.A, model.B, Q, R, prefix))
+
+
 @dataclass(frozen=True)
 class LQRConfig:
     """Parameters of :class:`LQR` (``lqr.*`` in a study); weights checked when the study is built."""
@@ -168,6 +192,11 @@ class LQRConfig:
         weight_matrix(self.Q, None, f"{prefix}.Q", definite=False)  # when the study is built, before any run
         weight_matrix(self.R, None, f"{prefix}.R", definite=True)
 
+    def check_model(self, prefix: str, model: NominalModel) -> None:
+        """The checks that need the model, run by :func:`codesign.study.build_study` for every
+        listed controller before the first run (:func:`lqr_design`; cheap, nothing kept)."""
+        lqr_design(self, model, prefix)
+
 
 class LQR:
     """``u = −K x`` with the DARE gain on the nominal model.
@@ -185,9 +214,7 @@ class LQR:
 
     def __init__(self, config: LQRConfig, model: NominalModel) -> None:
         self.config = config
-        self.Q = weight_matrix(config.Q, model.nx, "lqr.Q", definite=False)
-        self.R = weight_matrix(config.R, model.nu, "lqr.R", definite=True)
-        self.P, self.K = dare_gain(model.A, model.B, self.Q, self.R, "lqr")
+        self.Q, self.R, self.P, self.K = lqr_design(config, model, "lqr")
         self.G = resolve_surface(model, config.G, "lqr.G", solver=config.lmi_solver)
         self.Gbar = gbar(self.G, model.rf.T)
 

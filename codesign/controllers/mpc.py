@@ -33,7 +33,7 @@ import casadi as ca
 import numpy as np
 
 from codesign.controllers.base import StepOutput, jsonable, register_controller
-from codesign.controllers.lqr import dare_gain, is_weight, weight_matrix
+from codesign.controllers.lqr import is_weight, lqr_design, weight_matrix
 from codesign.errors import ConfigError
 from codesign.params import int_at_least, one_of, param
 from codesign.plant import NominalModel
@@ -90,6 +90,22 @@ class MPCConfig:
                     f"{prefix}.u_min", f"expected u_min <= u_max (infeasible bounds), got {self.u_min} > {self.u_max}"
                 )
 
+    def check_model(self, prefix: str, model: NominalModel) -> None:
+        """The checks that need the model, run by :func:`codesign.study.build_study` for every
+        listed controller before the first run: weights, DARE and bound sizes (no QP built)."""
+        lqr_design(self, model, prefix)
+        for v, name in ((self.u_min, "u_min"), (self.u_max, "u_max")):
+            _bounds(v, model.nu, f"{prefix}.{name}", 0.0)
+
+
+def _bounds(v: Any, nu: int, field: str, default: float) -> np.ndarray:
+    if v is None:
+        return np.full(nu, default)
+    arr = np.asarray(v, dtype=float).ravel()
+    if arr.size not in (1, nu):
+        raise ConfigError(field, f"expected a number or a list of {nu} (one per input), got {arr.size} values")
+    return np.broadcast_to(arr, (nu,)).copy()
+
 
 def condensed_qp(
     A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, Pf: np.ndarray, H: int
@@ -140,12 +156,10 @@ class MPC:
     def __init__(self, config: MPCConfig, model: NominalModel) -> None:
         self.config = config
         nx, nu, H = model.nx, model.nu, config.H
-        self.Q = weight_matrix(config.Q, nx, "mpc.Q", definite=False)
-        self.R = weight_matrix(config.R, nu, "mpc.R", definite=True)
-        P, self.K_lqr = dare_gain(model.A, model.B, self.Q, self.R, "mpc")
+        self.Q, self.R, P, self.K_lqr = lqr_design(config, model, "mpc")
         self.Pf = P if config.terminal == "dare" else self.Q
         self.Hess, self.F = condensed_qp(model.A, model.B, self.Q, self.R, self.Pf, H)
-        self.lo, self.hi = (self._bounds(v, nu, name, s) for v, name, s in
+        self.lo, self.hi = (_bounds(v, nu, f"mpc.{name}", s) for v, name, s in
                             ((config.u_min, "u_min", -np.inf), (config.u_max, "u_max", np.inf)))
         if np.any(self.lo > self.hi):
             raise ConfigError("mpc.u_min", "expected u_min <= u_max (infeasible bounds)")
@@ -164,15 +178,6 @@ class MPC:
         self.Gbar = gbar(self.G, model.rf.T)
         self.nu = nu
         self.reset(np.zeros(nx))
-
-    @staticmethod
-    def _bounds(v: Any, nu: int, name: str, default: float) -> np.ndarray:
-        if v is None:
-            return np.full(nu, default)
-        arr = np.asarray(v, dtype=float).ravel()
-        if arr.size not in (1, nu):
-            raise ConfigError(f"mpc.{name}", f"expected a number or {nu} values, got {arr.size}")
-        return np.broadcast_to(arr, (nu,)).copy()
 
     def reset(self, x0: np.ndarray) -> None:
         self._plan: np.ndarray | None = None
