@@ -184,7 +184,8 @@ CATALOGUE: tuple[BadInput, ...] = (
     BadInput(PRACTITIONER, ("sweep", "example1-case1", "--store", "{tmp}/s.db", "--controllers", "lqr,mpc",
                             "--vary", "mpc.H=5,0"), "mpc.H: expected an integer >= 1, got 0"),
     BadInput(PRACTITIONER, ("sweep", "example1-case1", "--store", "{tmp}/s.db", "--controllers", "lqr",
-                            "--vary", "lqr.R=0.1,0"), "lqr.R: expected a positive definite matrix (smallest eigenvalue 0)"),
+                            "--vary", "lqr.R=0.1,0"),
+             "lqr.R: expected a positive definite matrix (smallest eigenvalue 0)"),
     # --- unknown names and keys
     _run("example9", message="study: unknown study 'example9' (built-ins: …; or a .toml path)", category=UNKNOWN),
     _run(

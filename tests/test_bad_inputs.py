@@ -83,7 +83,8 @@ def test_the_catalogue_covers_the_issue_and_the_doc_is_current() -> None:
                    "controllers=imsmc", "cycle-a.toml", ":memory:", "--seed -1", "x0-scale inf", "--dask foo",
                    "tcp://localhost:abc", "formulations-compare --controllers",
                    # issue 15.3: lqr and mpc
-                   "lqr.Q=-1", "lqr.R=0", "mpc.H=0", "mpc.u_min=5", "detectable", "lqr.Q=[1, 2]", "--controllers lqr,mpc"):
+                   "lqr.Q=-1", "lqr.R=0", "mpc.H=0", "mpc.u_min=5", "detectable", "lqr.Q=[1, 2]",
+                   "--controllers lqr,mpc"):
         assert any(needed in f or needed in c.message for f, c in zip(flat, CATALOGUE, strict=True)), needed
 
 
