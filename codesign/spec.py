@@ -28,7 +28,7 @@ import numpy as np
 from codesign.context import SymbolicContext
 from codesign.errors import ConfigError
 
-__all__ = ["CheckedSpec", "ProblemSpec", "SoftConstraint", "check_spec", "violation_rows"]
+__all__ = ["CheckedSpec", "ProblemSpec", "SoftConstraint", "check_spec", "hard_constraint", "violation_rows"]
 
 
 @dataclass(frozen=True)
@@ -98,6 +98,29 @@ class ProblemSpec:
     clip_mu0: bool = True
     feasibility_tol: float | None = None
     description: str = ""
+
+
+def hard_constraint(g: Any, upper: float, margin: float) -> dict[str, Any]:
+    """``g ≤ upper`` declared hard, with a solving margin: the :class:`ProblemSpec` fields that
+    give solvers ``g ≤ upper − margin`` and accept a returned point up to ``margin``
+    (``feasibility_tol``), i.e. exactly when ``g ≤ upper`` (a solver's own tolerance below
+    ``margin`` still lands inside; a penalty method's near-miss beyond it is rejected).
+
+    Parameters
+    ----------
+    g : casadi.SX
+        The constrained expression.
+    upper : float
+        The bound every accepted point satisfies.
+    margin : float
+        The tightening (> 0); also the acceptance tolerance of the spec's bounds.
+
+    Returns
+    -------
+    dict
+        ``g``, ``lbg``, ``ubg``, ``feasibility_tol``: pass as ``ProblemSpec(**hard_constraint(...), ...)``.
+    """
+    return {"g": g, "lbg": -np.inf, "ubg": upper - margin, "feasibility_tol": margin}
 
 
 @dataclass(frozen=True)

@@ -40,7 +40,8 @@ from codesign.errors import DesignError
 from codesign.formulation import PARAMS_FIELD, register_formulation
 from codesign.params import nonnegative, one_of, param, positive
 from codesign.plant import NominalModel
-from codesign.problem import ProblemSpec, SymbolicContext
+from codesign.problem import ProblemSpec, SoftConstraint, SymbolicContext
+from codesign.spec import hard_constraint
 from codesign.surface import cached_design, sliding_dynamics
 
 __all__ = ["ContractiveParams", "auto_theta", "lyapunov_factor", "contraction_terms"]
@@ -59,6 +60,11 @@ class ContractiveParams:
     rho_L: float = param(1e-3, nonnegative, "weight of ||L||^2")
     rho_G: float = param(1e-3, nonnegative, "weight of ||G(k+1) - G_ref||^2")
     G_ref: Any = param("lmi", None, "reference surface of the G term: 'lmi', 'paper', 'zero' or a matrix")
+    constraint: str = param(
+        "hard", one_of("hard", "soft"), "(C) hard, accepted only if it holds (the guarantee), or soft (a "
+        "SoftConstraint for every solver, no acceptance check: measured worse, docs/contractive.md)"
+    )
+    soft_weight: float = param(1e6, positive, "weight of the soft (C) (constraint = 'soft')")
 
 
 def auto_theta(model: NominalModel, G: np.ndarray, P: np.ndarray) -> float:
@@ -128,17 +134,20 @@ def build(ctx: SymbolicContext) -> ProblemSpec:
         math.sqrt(pr.rho_G) * ca.vec(ctx.G - ca.DM(G_ref)),
     )
     lbw, ubw = ctx.bounds(mu0=(0.01, 0.99))
+    margin = pr.beta / 2  # solved to g <= -β/2, accepted iff g <= 0, which implies (C) exactly
+    if pr.constraint == "hard":  # IPOPT/SQP natively; GN/LM by the solvers' penalty, then the check
+        how: dict[str, Any] = hard_constraint(lhs - rhs, 0.0, margin)
+    else:
+        how = {"soft": (SoftConstraint(lhs - rhs, upper=-margin, weight=pr.soft_weight),)}
     return ProblemSpec(
         residual=r,
-        g=lhs - rhs,
-        lbg=-np.inf,
-        ubg=-pr.beta / 2,
+        **how,
         lbw=lbw,
         ubw=ubw,
-        clip_mu0=False,
-        feasibility_tol=pr.beta / 2,
+        clip_mu0=False,  # the μ0 bound replaces Algorithm 1's clip (a clipped μ0 could leave (C))
         description=(
             f"UBS-20 + {pr.rho_L:g}||L||^2 + {pr.rho_G:g}||G - G_ref||^2 s.t. "
-            f"||x+||_S + {pr.delta_bar:g}||SD|| ||E dx|| <= {pr.rho:g}||x||_S + {pr.beta:g} ({pr.prediction})"
+            f"||x+||_S + {pr.delta_bar:g}||SD|| ||E dx|| <= {pr.rho:g}||x||_S + {pr.beta:g} ({pr.prediction}, "
+            f"{pr.constraint})"
         ),
     )

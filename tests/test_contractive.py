@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import warnings
 
+import casadi as ca
 import numpy as np
 import pytest
 from conftest import paper_plant
@@ -92,3 +93,26 @@ def test_every_accepted_step_decreases_V_on_the_true_plant() -> None:
         assert np.linalg.norm(S @ x[k + 1]) <= pr.rho * np.linalg.norm(S @ x[k]) + pr.beta + 1e-9
         checked += 1
     assert checked > 100
+
+
+def test_soft_declaration_is_the_penalty_fallback_row_for_row() -> None:
+    """``constraint = "soft"`` (a declared SoftConstraint, no g) gives Gauss-Newton/LM the same
+    residual as the hard (C) through the solvers' quadratic-penalty fallback at the same weight,
+    so the two can differ only by the hard version's acceptance check (docs/contractive.md)."""
+    from codesign.solvers.common import penalty_residual
+
+    model = paper_plant().nominal()
+    hard = build_problem(model, 2, "contractive")
+    soft = build_problem(model, 2, "contractive", {"constraint": "soft", "soft_weight": 1e6})
+    assert hard.spec.feasibility_tol == hard.params.beta / 2 and soft.spec.g is None
+    assert soft.spec.feasibility_tol is None  # nothing checks a soft constraint: no guarantee
+    rng = np.random.default_rng(5)
+    for name in ("full", "L"):
+        sh, ss = hard.subproblems[name], soft.subproblems[name]
+        f_hard = ca.Function("h", [sh.v, sh.p], [penalty_residual(sh, 1e6)])
+        f_soft = ss.functions["residual"]
+        for _ in range(20):
+            v = rng.normal(size=sh.nv) * 3
+            p = rng.normal(size=hard.layout.np)
+            np.testing.assert_allclose(np.asarray(f_soft(v, p)).ravel(), np.asarray(f_hard(v, p)).ravel(),
+                                       rtol=1e-12, atol=1e-12)

@@ -14,6 +14,10 @@ the ``no-mapping`` and ``fixed-g`` formulations). :func:`run_ablation` runs ever
 both Example 1 cases and on a Δ × x(0) sweep (:mod:`codesign.sweep`'s expansion and
 executors) and returns the rows of the table; :mod:`codesign.paper.ablation_report` renders
 and writes them.
+
+:data:`REFERENCES` are what a practitioner would use instead (``lqr``, ``mpc``, ``mpc`` with
+``|u| ≤ 10``; not SMC laws, so they have none of the three ingredients): reference rows with
+the same metrics on the same cases and sweep, part of :data:`VARIANTS`.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ from codesign.study import Study, load_study
 __all__ = [
     "Variant",
     "VARIANTS",
+    "REFERENCES",
     "CASES",
     "SweepGrid",
     "FULL_GRID",
@@ -63,6 +68,7 @@ class Variant:
     surface: str  # "G_lmi", "0" or "co-designed"
     mapping: bool  # input-mapping term U(k−1)L and δx = x − X(k−1)L
     note: str = ""
+    reference: bool = False  # not an SMC law (lqr, mpc): a reference row, no ingredient, no G or L
 
 
 _RULE = {"robust.mu0_rule": "deadbeat-clipped"}
@@ -110,6 +116,24 @@ VARIANTS: tuple[Variant, ...] = (
     Variant("imsmc", "imsmc", {}, "rule", "co-designed", True, "the paper's IMSMC, zero start (its remark)"),
     Variant("imsmc-warm", "imsmc", {"imsmc.init": "warm"}, "rule", "co-designed", True, "IMSMC, warm start"),
 )
+
+#: what a practitioner would use with the nominal model (docs/baselines.md), beside the variants
+REFERENCES: tuple[Variant, ...] = (
+    Variant("lqr", "lqr", {}, "—", "—", False, "reference: discrete LQR on the nominal model", reference=True),
+    Variant("mpc", "mpc", {}, "—", "—", False, "reference: linear MPC, H = 10, unbounded (= LQR)", reference=True),
+    Variant(
+        "mpc-u10",
+        "mpc",
+        {"mpc.u_min": -10.0, "mpc.u_max": 10.0},
+        "—",
+        "—",
+        False,
+        "reference: linear MPC, H = 10, |u| ≤ 10",
+        reference=True,
+    ),
+)
+
+VARIANTS = VARIANTS + REFERENCES
 
 
 def variant_overrides(v: Variant) -> list[str]:
@@ -402,10 +426,12 @@ def run_ablation(
             "controller": v.controller,
             "mu0": v.mu0,
             "surface": v.surface,
-            "mapping": "yes" if v.mapping else "no",
+            "mapping": "—" if v.reference else "yes" if v.mapping else "no",
         }
         for i, case in enumerate(CASES, start=1):
             cm = case_metrics(runs[case][v.name])
+            if v.reference:  # the law uses no surface and no mapping (its reported s is for figures)
+                cm |= {"max_abs_G": None, "max_abs_L": None}
             row.update({f"case{i}_{k}": cm[k] for k in (*CASE_FIELDS, "max_abs_G", "max_abs_L")})
         row.update(_sweep_summary(sweep, v.name) if sweep else dict.fromkeys(ROW_FIELDS[-5:]))
         rows.append(row)

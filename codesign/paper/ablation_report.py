@@ -87,14 +87,15 @@ def ablation_md(rows: Sequence[Mapping[str, Any]], grid: SweepGrid | None) -> st
             return ("never" if s is None else str(s)) + ("" if r[f"case{i}_status"] == "ok" else " (diverged)")
 
         rec = [md_cell(r[f"case{i}_recovery_steps"]) for i in (1, 2)]
-        gmax = max(r["case1_max_abs_G"], r["case2_max_abs_G"])
-        lmax = max(r["case1_max_abs_L"], r["case2_max_abs_L"])
+        gl = [max(r[f"case1_max_abs_{k}"], r[f"case2_max_abs_{k}"]) if r["case1_max_abs_G"] is not None else None
+              for k in "GL"]
         out.append(
             f"| {r['variant']} | {r['mu0']} | {r['surface']} | {r['mapping']} | {st(1)} "
             f"| {md_cell(r['case1_iae'], '{:.1f}')} "
             f"| {md_cell(r['case1_steady_chattering'], '{:.3g}')} | {rec[0]} | {st(2)} "
             f"| {md_cell(r['case2_iae'], '{:.1f}')} "
-            f"| {rec[1]} | {gmax:.3g} | {lmax:.3g} | {md_cell(r['sweep_success'], '{:.0%}')} "
+            f"| {rec[1]} | {md_cell(gl[0], '{:.3g}')} | {md_cell(gl[1], '{:.3g}')} "
+            f"| {md_cell(r['sweep_success'], '{:.0%}')} "
             f"| {md_cell(r['sweep_success_unit'], '{:.0%}')} | {md_cell(r['sweep_settling_median'], '{:g}')} |"
         )
     notes = [
@@ -102,7 +103,8 @@ def ablation_md(rows: Sequence[Mapping[str, Any]], grid: SweepGrid | None) -> st
         f"Settling: first k after which ‖x‖ ≤ 0.05 until the disturbance (k = 50); recovery: steps after "
         f"the window ends (k = 95) until ‖x‖ ≤ 0.05 for good; steady TV(u): Σ|u(k) − u(k−1)| over the last "
         f"{STEADY_STEPS} steps; max abs G / L over both cases, the surfaces and mapping coefficients the law "
-        f"used. Success: status ok and settled before the disturbance ({sweep_head}).",
+        f"used. Success: status ok and settled before the disturbance ({sweep_head}). Reference rows "
+        f"(lqr, mpc: not SMC laws, no ingredient): what a practitioner would use with the nominal model.",
     ]
     return "\n".join(out + notes) + "\n"
 
@@ -144,6 +146,9 @@ def plot_ablation(
         # IMSMC wide and pale underneath: the variants equal to it are drawn on top of it
         if v.name == "imsmc":
             return {"color": KIND_STYLE["imsmc"]["color"], "lw": 5.0, "alpha": 0.35, "ls": "-"}
+        if v.reference:  # lqr and mpc in their colours of every figure; bounded mpc thinner
+            st = KIND_STYLE[v.controller]
+            return {"color": st["color"], "ls": st["ls"], "lw": 0.8 if v.sets else 1.6}
         return {"color": f"C{i}" if i != 3 else "k", "lw": 1.2, "ls": ["-", "--", "-.", ":"][i % 4]}
 
     for ax, case in zip(axes, CASES, strict=False):
