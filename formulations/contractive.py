@@ -16,10 +16,12 @@ so that every accepted step gives ``‖x(k+1)‖_S ≤ ρ ‖x(k)‖_S + β`` fo
 (docs/contractive.md states the assumptions and proves it). Both ``L`` (through ``Y L``, ``δx``
 and ``u``) and ``G`` (through ``u``) are constrained. Norms are smoothed,
 ``‖v‖ → √(‖v‖² + ε²)`` with ``ε = β/4`` (an over-estimate, so the smooth constraint implies the
-exact one) and the bound is tightened by ``β/2``: a point within ``feasibility_tol = β/2`` of the
-smooth constraint still satisfies the exact one. IPOPT/SQP take it natively; Gauss-Newton and
-LM by the solvers' quadratic penalty, after which the hard check rejects a near-miss (the step
-keeps the previous ``w``: the fallback, counted, with no guarantee).
+exact one), declared hard with a margin (:func:`codesign.spec.hard_constraint`): solved to
+``g ≤ −β/2``, accepted iff ``g ≤ 0``. IPOPT/SQP take it natively; Gauss-Newton and LM by the
+solvers' quadratic penalty, after which the check rejects a near-miss (the step keeps the
+previous ``w``: the fallback, counted, with no guarantee). ``constraint = "soft"`` declares it
+as a :class:`~codesign.spec.SoftConstraint` instead: for GN/LM the same rows, for IPOPT worse,
+and unchecked (docs/contractive.md has the comparison).
 
 The objective is UBS-20 plus ``ρ_L‖L‖² + ρ_G‖G − G_ref‖²`` (defaults 1e-3), which makes it
 coercive, so the minimiser over the closed feasible set is attained. μ0 is kept in

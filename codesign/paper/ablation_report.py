@@ -149,7 +149,9 @@ def plot_ablation(
         if v.reference:  # lqr and mpc in their colours of every figure; bounded mpc thinner
             st = KIND_STYLE[v.controller]
             return {"color": st["color"], "ls": st["ls"], "lw": 0.8 if v.sets else 1.6}
-        return {"color": f"C{i}" if i != 3 else "k", "lw": 1.2, "ls": ["-", "--", "-.", ":"][i % 4]}
+        # no black and no pink: those are mpc's and lqr's colours in every figure
+        palette = ("C0", "C1", "C2", "C9", "C4", "C5", "C3", "C7", "C8")
+        return {"color": palette[i % len(palette)], "lw": 1.2, "ls": ["-", "--", "-.", ":"][i % 4]}
 
     for ax, case in zip(axes, CASES, strict=False):
         first = next(iter(runs[case].values()))
