@@ -383,6 +383,12 @@ CATALOGUE: tuple[BadInput, ...] = (
         "--out {tmp}/notes: exists, is not empty and is not a codesign output; use --force to replace it",
         ("notes/readme.txt",),
     ),
+    BadInput(
+        OUTPUT,
+        ("ablation", "--quick", "--out", "{tmp}/notes"),
+        "--out {tmp}/notes: exists, is not empty and is not a codesign output; use --force to replace it",
+        ("notes/readme.txt",),
+    ),
     # --- sweeps
     BadInput(
         SWEEP,

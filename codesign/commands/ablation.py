@@ -25,9 +25,11 @@ def main(args: argparse.Namespace) -> int:
     from codesign.errors import ConfigError
     from codesign.paper.ablation import FULL_GRID, QUICK_GRID, run_ablation
     from codesign.paper.ablation_report import ablation_md, write_ablation
+    from codesign.results import check_out
 
     if args.jobs is not None and args.jobs < 1:
         raise ConfigError("--jobs", f"expected an integer >= 1, got {args.jobs}")
+    check_out(args.out, force=args.force)  # before a minute of runs, not after
     grid = None if args.no_sweep else QUICK_GRID if args.quick else FULL_GRID
     t0 = time.perf_counter()
     rows, runs, sweep = run_ablation(grid, jobs=args.jobs, progress=progress)
