@@ -287,8 +287,10 @@ def compare_controllers(
     cfg = metrics if isinstance(metrics, MetricsConfig) else parse_params(MetricsConfig, metrics, prefix="metrics")
     C = None if output is None else as_matrix(output, "output", (None, plant.nx))
     opts = SimulatorOptions.from_data(u_max, noise_std, plant.nu, plant.nx, seed)
+    context, model = {"output": C}, plant.nominal()
+    built = {name: make_controller(name, params, model, context) for name, params in table.items()}  # errors first
     runs = {
-        name: run_on_plant(plant, name, params, x0, steps, cfg, {"output": C}, divergence, opts)
-        for name, params in table.items()
+        name: run_on_plant(plant, name, table[name], x0, steps, cfg, context, divergence, opts, built[name])
+        for name in table
     }
     return Comparison(runs)

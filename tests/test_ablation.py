@@ -11,13 +11,14 @@ from codesign.cli import main as cli_main
 from codesign.controllers import make_controller
 from codesign.controllers.robust import deadbeat_mu0
 from codesign.paper.ablation import (
+    REFERENCES,
     VARIANTS,
     SweepGrid,
     run_ablation,
     steady_chattering,
     variant_overrides,
 )
-from codesign.paper.ablation_report import ablation_csv, write_ablation
+from codesign.paper.ablation_report import ablation_csv, ablation_md, write_ablation
 from codesign.problem import build_problem
 from codesign.reaching import sgn
 from codesign.runner import run_controller
@@ -157,3 +158,23 @@ def test_ablation_command_without_sweep(tmp_path, capsys) -> None:
     out = capsys.readouterr().out
     assert "| robust+mu0-G0 | rule | 0 | no | 10 |" in out
     assert (tmp_path / "a" / "ablation.md").is_file()
+
+
+def test_reference_rows_are_the_practitioners_controllers(tmp_path) -> None:
+    """lqr and mpc as reference rows: the same metrics as a direct run of the controller, the
+    unbounded MPC equal to LQR (the DARE terminal weight), no ingredient and no G or L shown."""
+    assert {v.controller for v in REFERENCES} == {"lqr", "mpc"} and all(v in VARIANTS for v in REFERENCES)
+    grid = SweepGrid(delta=(0.0, 2.5, 2), x0_samples=1)
+    rows, runs, sweep = run_ablation(grid, REFERENCES, jobs=1)
+    by = {r["variant"]: r for r in rows}
+    direct = run_controller(load_study("example1-case1", warn=False), "lqr").metrics
+    assert by["lqr"]["case1_settling_step"] == direct["settling_step"] and by["lqr"]["case1_iae"] == direct["iae"]
+    for f in ("case1_settling_step", "case2_settling_step", "sweep_success"):
+        assert by["mpc"][f] == by["lqr"][f]
+    assert by["mpc-u10"]["case1_iae"] > by["mpc"]["case1_iae"]  # the bound binds at the start
+    assert all(r["mapping"] == "—" and r["case1_max_abs_G"] is None for r in rows)
+    assert len(sweep) == 3 * 2
+    md = ablation_md(rows, grid)
+    assert "| lqr | — | — | — | 9 |" in md
+    write_ablation(tmp_path / "abl", rows, runs, sweep, grid)
+    assert (tmp_path / "abl" / "ablation.png").is_file()
