@@ -14,11 +14,14 @@ pure ``judge(measured) -> (verdict, evidence)``. Verdicts (:data:`VERDICTS`):
 Modules: :mod:`~codesign.paper.claims.ledger` (claim, entry, run cache, registry, evaluation,
 rendering), :mod:`~codesign.paper.claims.common` (shared studies, texts, the reason check) and
 one module per part of the paper, each claim registered next to its functions:
-:mod:`~codesign.paper.claims.example1` (Sec. IV, Example 1: C1–C8, C16),
+:mod:`~codesign.paper.claims.lemma1` (Lemma 1's G: C1),
+:mod:`~codesign.paper.claims.example1` (Sec. IV, Example 1: C2–C8, C16),
 :mod:`~codesign.paper.claims.example2` (Sec. IV, Example 2: C9, C10, C15),
 :mod:`~codesign.paper.claims.theorem1` (Sec. III: C11–C14).
 
-:func:`evaluate` returns the ledger (:class:`Entry` rows); :func:`ledger_markdown` and
+:func:`evaluate` returns the ledger (:class:`Entry` rows); :func:`judge_ledger` adds its
+variations (:mod:`~codesign.paper.claims.variations`: by reading, sensitivity, family);
+:func:`ledger_markdown` and
 :func:`ledger_json` render it. ``codesign claims`` writes ``claims.md``/``claims.json``;
 ``codesign reproduce`` writes them too, reusing its runs (:func:`reproduce_extra`).
 """
@@ -32,12 +35,13 @@ from codesign.paper.claims.example1 import (
     judge_case2,
     judge_chattering,
     judge_faster,
-    judge_lmi,
     judge_tuning,
 )
 from codesign.paper.claims.example2 import judge_model_use, judge_phi0
+from codesign.paper.claims.lemma1 import judge_lmi
 from codesign.paper.claims.ledger import (
     VERDICTS,
+    Choice,
     Claim,
     Entry,
     RunCache,
@@ -47,10 +51,10 @@ from codesign.paper.claims.ledger import (
     ledger_markdown,
     register_claim,
     registered_claims,
-    reproduce_extra,
     write_ledger,
 )
 from codesign.paper.claims.theorem1 import judge_band, judge_source, judge_stability
+from codesign.paper.claims.variations import judge_ledger, reading_choice, reproduce_extra
 
 #: every claim of the ledger, in id order
 CLAIMS: tuple[Claim, ...] = registered_claims()
@@ -58,11 +62,14 @@ CLAIMS: tuple[Claim, ...] = registered_claims()
 __all__ = [
     "VERDICTS",
     "CLAIMS",
+    "Choice",
     "Claim",
     "Entry",
     "RunCache",
     "claim_ids",
     "evaluate",
+    "judge_ledger",
+    "reading_choice",
     "ledger_json",
     "ledger_markdown",
     "register_claim",

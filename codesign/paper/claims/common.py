@@ -3,10 +3,12 @@ and the reason check (:func:`reason_checked`)."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
 from codesign.paper.ablation import VARIANTS, law_extent, variant_overrides
+from codesign.paper.claims.ledger import Choice
 from codesign.runner import ControllerRun
 
 HOLDS, FAILS, OTHER, UNTESTABLE = "holds", "does-not-hold", "holds-for-another-reason", "not-testable"
@@ -18,6 +20,27 @@ SURROGATE = ("robust", tuple(variant_overrides(next(v for v in VARIANTS if v.nam
 MU0_RULE = ("robust", ('robust.mu0_rule="deadbeat-clipped"',))
 WARM = ("imsmc", ('imsmc.init="warm"',))
 RECONSTRUCTED = "for our reconstruction of the baseline (docs/baselines.md)"
+
+# The free choices several criteria share, each with the range re-judged by `codesign claims --sensitivity`.
+TOL = Choice(
+    "metrics.tol", 0.05, (0.02, 0.05, 0.1),
+    "settling/recovery tolerance on ‖x‖ (or |y|): the paper gives none; 0.02–0.1 brackets the 1–2 % of ‖x(0)‖ "
+    "a settling time usually means", ("metrics.tol",),
+)
+OMEGA = Choice(
+    "imsmc.Omega", 0.05, (0.02, 0.05, 0.1),
+    "IMSMC's band Ω on ‖s‖ (the paper gives none): from 0.4 to 2 times the default", ("imsmc.Omega",),
+)
+SOLVER = Choice(
+    "lmi.solver", "SCS", ("SCS", "CLARABEL"),
+    "the SDP solver of Lemma 1's LMI (UBS-8): a feasibility problem, so the feasible G returned depends on it",
+    ("robust.lmi_solver", "adaptive.lmi_solver"),
+)
+TIE = Choice(
+    "tie", "strict", ("strict", "lenient"),
+    "whether a tie counts for the claim: `strict` (the paper says faster/better: a tie does not count) or "
+    "`lenient` (a tie counts); a tie is named in the evidence either way",
+)
 
 
 def fmt_settle(v: int | None) -> str:
@@ -123,22 +146,83 @@ def reason_text(d: Mapping[str, Any], what: str) -> str:
     )
 
 
-def worse(a: int | None, b: int | None) -> bool:
-    """Recovery ``a`` strictly worse than ``b`` ("never" is the worst).
+def _rank(v: float | None) -> float:
+    return math.inf if v is None else float(v)
+
+
+def beats(a: float | None, b: float | None, tie: str = "strict") -> bool:
+    """``a`` better (smaller; ``None`` = never, the worst) than ``b``; a tie counts only when
+    ``tie = "lenient"`` (:data:`TIE`).
 
     Parameters
     ----------
-    a, b : int or None
-        Recovery steps (``None``: never).
+    a, b : float or None
+        Steps or costs (``None``: never).
+    tie : str, optional
+        ``"strict"`` or ``"lenient"``.
 
     Returns
     -------
     bool
-        Whether ``a`` is strictly worse.
+        Whether ``a`` beats ``b`` under the tie rule.
     """
-    if a is None:
-        return b is not None
-    return b is not None and a > b
+    return _rank(a) < _rank(b) or (tie == "lenient" and _rank(a) == _rank(b))
+
+
+def tie_note(pairs: Mapping[str, tuple[float | None, float | None]], tie: str) -> str:
+    """Evidence naming each tied comparison and how the tie rule decided it ("" if none tied).
+
+    Parameters
+    ----------
+    pairs : mapping
+        ``{"what": (a, b)}`` compared by :func:`beats`.
+    tie : str
+        The tie rule.
+
+    Returns
+    -------
+    str
+        The sentence, with a leading space.
+    """
+    tied = [w for w, (a, b) in pairs.items() if _rank(a) == _rank(b)]
+    if not tied:
+        return ""
+    rule = "counts as better (tie = lenient)" if tie == "lenient" else "does not count as better (tie = strict)"
+    return f" Tie: {', '.join(tied)}; a tie {rule}."
+
+
+def chosen(d: Mapping[str, Any], choice: Choice) -> Any:
+    """The value of a free choice in a measurement (its default if the measurement has none).
+
+    Parameters
+    ----------
+    d : mapping
+        The measurement (``choices`` filled by :func:`~codesign.paper.claims.ledger.judge_claim`).
+    choice : Choice
+        The choice.
+
+    Returns
+    -------
+    Any
+        Its value.
+    """
+    return d.get("choices", {}).get(choice.name, choice.default)
+
+
+def cases_of(d: Mapping[str, Any]) -> dict[str, Any]:
+    """A per-case measurement without its ``choices``.
+
+    Parameters
+    ----------
+    d : mapping
+        ``{case: {...}, "choices": {...}}``.
+
+    Returns
+    -------
+    dict
+        ``{case: {...}}``.
+    """
+    return {k: v for k, v in d.items() if k != "choices"}
 
 
 CMD = "codesign claims --only {}"

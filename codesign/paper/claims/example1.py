@@ -1,5 +1,6 @@
-"""Claims of Section IV, Example 1 (C1–C8, C16): Lemma 1's G, IMSMC against the robust and the
-adaptive laws on both cases (settling, recovery, chattering, Δ = 2)."""
+"""Claims of Section IV, Example 1 (C2–C8, C16): IMSMC against the robust and the adaptive laws on
+both cases (settling, recovery, chattering, the burst, Δ = 2). C1 (Lemma 1's G) is in
+:mod:`~codesign.paper.claims.lemma1`."""
 
 from __future__ import annotations
 
@@ -9,85 +10,42 @@ from typing import Any
 
 import numpy as np
 
-from codesign.paper.ablation import steady_chattering
+from codesign.paper.ablation import STEADY_STEPS, steady_chattering
 from codesign.paper.claims.common import (
     CASE1,
     CASE2,
     CMD,
+    DIST_START,
+    DIST_STOP,
     FAILS,
     HOLDS,
     IMSMC_TEXT,
     REASON_TEXT,
     RECONSTRUCTED,
     SETTLE_TEXT,
+    SOLVER,
     SURROGATE,
+    TIE,
+    TOL,
+    OMEGA,
     UNTESTABLE,
     WARM,
+    beats,
+    chosen,
     fmt_settle,
     fmt_steps,
     imsmc_shape,
     reason_checked,
     recovery_of,
-    worse,
+    tie_note,
 )
-from codesign.paper.claims.ledger import RunCache, register_claim
+from codesign.paper.claims.ledger import Choice, RunCache, register_claim
+from codesign.runner import ControllerRun
 
 __all__ = [
-    "judge_lmi", "judge_faster", "judge_adaptive_speed", "judge_adaptive_recovery", "judge_chattering",
+    "judge_faster", "judge_adaptive_speed", "judge_adaptive_recovery", "judge_chattering",
     "judge_burst", "judge_case2", "judge_tuning",
 ]
-
-
-def judge_lmi(d: Mapping[str, Any]) -> tuple[str, str]:
-    """C1: Lemma 1's G from SCS agrees with the paper's to 5e-5.
-
-    Parameters
-    ----------
-    d : mapping
-        The claim's measurement.
-
-    Returns
-    -------
-    (str, str)
-        Verdict and evidence.
-    """
-    g, c = d["G_scs"], d["G_clarabel"]
-    text = (
-        f"SCS gives G = [{g[0]:.5f} {g[1]:.5f}], max deviation {d['max_deviation']:.1e} from the paper's "
-        f"[{d['paper_G'][0]} {d['paper_G'][1]}]. It is a feasibility LMI: CLARABEL returns another feasible "
-        f"G = [{c[0]:.5f} {c[1]:.5f}]; the paper's G satisfies Lemma 1: "
-        f"{'yes' if d['paper_G_satisfies_lemma1'] else 'no'}."
-    )
-    return (HOLDS if d["max_deviation"] <= 5e-5 else FAILS), text
-
-
-@register_claim(
-    "C1",
-    "Solving LMI (UBS-8) gives G = [0.0728 0.4562].",
-    "Sec. IV, Example 1; Lemma 1",
-    "Lemma 1's LMI solved with SCS (normalisation `margin`) gives G within 5e-5 of the paper's value in every "
-        "entry (agreement to its 4 decimals).",
-    CMD.format("C1") + "; codesign design-g --solver SCS",
-    judge=judge_lmi,
-)
-def _measure_lmi(runs: RunCache) -> dict[str, Any]:
-    from codesign.errors import DesignError
-    from codesign.surface import PAPER_G, certify_surface, design_surface
-
-    model = runs.study(CASE1).plant.nominal()
-    scs = design_surface(model, "SCS", "margin")
-    other = design_surface(model, "CLARABEL", "margin")
-    try:
-        paper_ok = certify_surface(model, PAPER_G).max_eig < 0
-    except DesignError:
-        paper_ok = False
-    return {
-        "G_scs": scs.G.ravel().tolist(),
-        "G_clarabel": other.G.ravel().tolist(),
-        "paper_G": PAPER_G.ravel().tolist(),
-        "max_deviation": float(np.abs(scs.G - PAPER_G).max()),
-        "paper_G_satisfies_lemma1": bool(paper_ok),
-    }
 
 
 def _measure_faster(study: str) -> Callable[[RunCache], dict[str, Any]]:
@@ -124,8 +82,13 @@ def judge_faster(d: Mapping[str, Any]) -> tuple[str, str]:
     text = f"Settling: IMSMC {fmt_settle(a)}, {d['baseline']} {fmt_settle(b)}."
     if "warm_settling" in d:
         text += f" (Warm-started IMSMC: {fmt_settle(d['warm_settling'])}, status {d['warm_status']}.)"
-    met = a is not None and (b is None or a < b)
+    tie = chosen(d, TIE)
+    text += tie_note({f"IMSMC and {d['baseline']} settle at the same step": (a, b)}, tie)
+    met = a is not None and beats(a, b, tie)
     return reason_checked(d, text, met, d["surrogate_settling"] == a, f"settling at {fmt_settle(a)}")
+
+
+FASTER = (TOL, OMEGA, SOLVER, TIE)
 
 
 @register_claim(
@@ -136,6 +99,8 @@ def judge_faster(d: Mapping[str, Any]) -> tuple[str, str]:
         f"μ0 = 0.1).{REASON_TEXT}",
     CMD.format("C2") + "; codesign run example1-case1 --controllers robust,imsmc",
     judge=judge_faster,
+    choices=FASTER,
+    family=True,
 )
 def _measure_c2(runs: RunCache) -> dict[str, Any]:
     return _measure_faster(CASE1)(runs)
@@ -148,6 +113,8 @@ def _measure_c2(runs: RunCache) -> dict[str, Any]:
     f"As C2, on case 2 (Δ = 2).{REASON_TEXT}",
     CMD.format("C3") + "; codesign run example1-case2 --controllers robust,imsmc",
     judge=judge_faster,
+    choices=FASTER,
+    family=True,
 )
 def _measure_c3(runs: RunCache) -> dict[str, Any]:
     return _measure_faster(CASE2)(runs)
@@ -173,7 +140,9 @@ def judge_adaptive_speed(d: Mapping[str, Any]) -> tuple[str, str]:
         f"With a 150× faster proportional adaptation (adaptive.Tp1 = 0.06) the adaptive law settles at "
         f"{fmt_settle(d['adaptive_tuned_settling'])}."
     )
-    if a is not None and (b is None or a < b):
+    tie = chosen(d, TIE)
+    text += tie_note({"adaptive and robust settle at the same step": (a, b)}, tie)
+    if a is not None and beats(a, b, tie):
         return HOLDS, text
     return FAILS, f"{text} Does not hold {RECONSTRUCTED}."
 
@@ -186,6 +155,9 @@ def judge_adaptive_speed(d: Mapping[str, Any]) -> tuple[str, str]:
         "robust law.",
     CMD.format("C4") + "; codesign run example1-case1 --controllers robust,adaptive",
     judge=judge_adaptive_speed,
+    choices=(TOL, SOLVER, TIE),
+    baselines=("adaptive",),
+    family=True,
 )
 def _measure_adaptive_speed(runs: RunCache) -> dict[str, Any]:
     tuned = runs.get(CASE1, "adaptive", ('adaptive.reading="leakage"', "adaptive.Tp1=0.06"))  # δ0·Tp1 by hand
@@ -217,7 +189,10 @@ def judge_adaptive_recovery(d: Mapping[str, Any]) -> tuple[str, str]:
         f"IMSMC {fmt_steps(d['imsmc_recovery'])}; peak ‖x‖ in the burst: adaptive {d['adaptive_peak']:.3g}, "
         f"robust {d['robust_peak']:.3g}, IMSMC {d['imsmc_peak']:.3g}."
     )
-    if worse(a, d["robust_recovery"]) and worse(a, d["imsmc_recovery"]):
+    tie, r, i = chosen(d, TIE), d["robust_recovery"], d["imsmc_recovery"]
+    text += tie_note({"adaptive and robust recover in as many steps": (r, a),
+                      "adaptive and IMSMC recover in as many steps": (i, a)}, tie)
+    if beats(r, a, tie) and beats(i, a, tie):
         return HOLDS, text
     return FAILS, f"{text} Does not hold {RECONSTRUCTED}: the burst hits it harder, but it recovers no slower."
 
@@ -230,6 +205,8 @@ def judge_adaptive_recovery(d: Mapping[str, Any]) -> tuple[str, str]:
         "adaptive law's are larger than both the robust law's and IMSMC's.",
     CMD.format("C5") + "; codesign run example1-case1 --controllers robust,imsmc,adaptive",
     judge=judge_adaptive_recovery,
+    choices=(TOL, TIE),
+    baselines=("adaptive",),
 )
 def _measure_adaptive_recovery(runs: RunCache) -> dict[str, Any]:
     out = {}
@@ -255,8 +232,8 @@ def judge_chattering(d: Mapping[str, Any]) -> tuple[str, str]:
     """
     a = d["imsmc_steady"]
     text = (
-        f"Steady TV(u), k = 150…199: IMSMC {a:.3g}, robust {d['robust_steady']:.3g}, adaptive "
-        f"{d['adaptive_steady']:.3g} (whole run, transients included: {d['imsmc_total']:.1f}, "
+        f"Steady TV(u), k = {d.get('steady_from', 150)}…199: IMSMC {a:.3g}, robust {d['robust_steady']:.3g}, "
+        f"adaptive {d['adaptive_steady']:.3g} (whole run, transients included: {d['imsmc_total']:.1f}, "
         f"{d['robust_total']:.1f}, {d['adaptive_total']:.1f})."
     )
     met = a <= d["robust_steady"] and a <= d["adaptive_steady"]
@@ -264,6 +241,13 @@ def judge_chattering(d: Mapping[str, Any]) -> tuple[str, str]:
         text += f" Smaller than the robust law's, larger than the adaptive law's: does not hold {RECONSTRUCTED}."
     same = math.isclose(d["surrogate_steady"], a, rel_tol=1e-6, abs_tol=1e-9)
     return reason_checked(d, text, met, same, f"steady TV(u) = {a:.3g}")
+
+
+STEADY = Choice(
+    "chattering.steps", STEADY_STEPS, (25, 50, 100),
+    "length of the judged steady tail (the last n steps): 25–100 all lie after every law has recovered from the "
+    "burst (k ≥ 100)",
+)
 
 
 @register_claim(
@@ -276,20 +260,56 @@ def judge_chattering(d: Mapping[str, Any]) -> tuple[str, str]:
         + REASON_TEXT,
     CMD.format("C6") + "; codesign run example1-case1 --controllers robust,imsmc,adaptive",
     judge=judge_chattering,
+    choices=(STEADY,),
+    baselines=("adaptive",),
+    family=True,
 )
 def _measure_chattering(runs: RunCache) -> dict[str, Any]:
     out: dict[str, Any] = {}
+    steps = int(runs.option(STEADY))
     for name in ("imsmc", "robust", "adaptive"):
         run = runs.get(CASE1, name)
-        out[f"{name}_steady"] = steady_chattering(run.trajectory.u)
+        out[f"{name}_steady"] = steady_chattering(run.trajectory.u, steps)
         out[f"{name}_total"] = run.metrics["chattering"]
-    out["surrogate_steady"] = steady_chattering(runs.get(CASE1, *SURROGATE).trajectory.u)
+    out["surrogate_steady"] = steady_chattering(runs.get(CASE1, *SURROGATE).trajectory.u, steps)
     out.update(imsmc_shape(runs.get(CASE1, "imsmc")))
+    out["steady_from"] = len(runs.get(CASE1, "imsmc").trajectory.u) - steps
     return out
 
 
+def burst_window(run: ControllerRun) -> dict[str, float]:
+    """The burst window k = 50 … 95: peak ‖x(k)‖ and IAE Σ‖x(k)‖ over it.
+
+    Parameters
+    ----------
+    run : ControllerRun
+        One run.
+
+    Returns
+    -------
+    dict
+        ``peak`` and ``burst_iae``.
+    """
+    n = np.linalg.norm(run.trajectory.x[DIST_START : DIST_STOP + 1], axis=1)
+    return {"peak": float(n.max()), "burst_iae": float(n.sum())}
+
+
+def _same(d: Mapping[str, Any], keys: tuple[str, ...]) -> bool:
+    """The surrogate law's numbers equal IMSMC's on ``keys`` (floats to 1e-6)."""
+    a, b = [d[f"surrogate_{k}"] for k in keys], [d[f"imsmc_{k}"] for k in keys]
+    return all(x == y or (x is not None and y is not None and math.isclose(x, y, rel_tol=1e-6)) for x, y in zip(a, b))
+
+
+BURST = Choice(
+    "c7.judged", "recovery", ("recovery", "burst", "recovery+burst"),
+    "what 'overcomes the burst better' judges: recovery steps after it (fixed before measuring), the burst window "
+    "itself (peak ‖x‖ and IAE over k = 50…95), or both",
+)
+
+
 def judge_burst(d: Mapping[str, Any]) -> tuple[str, str]:
-    """C7: IMSMC recovers from the burst sooner than both baselines; the reason check.
+    """C7: IMSMC recovers from the burst sooner than both baselines (and/or does better in the
+    burst window, :data:`BURST`); the reason check.
 
     Parameters
     ----------
@@ -301,14 +321,20 @@ def judge_burst(d: Mapping[str, Any]) -> tuple[str, str]:
     (str, str)
         Verdict and evidence.
     """
-    a = d["imsmc_recovery"]
+    a, tie, judged = d["imsmc_recovery"], chosen(d, TIE), chosen(d, BURST)
     text = (
         f"Recovery after the burst, case 1: IMSMC {fmt_steps(a)}, robust {fmt_steps(d['robust_recovery'])}, adaptive "
-        f"{fmt_steps(d['adaptive_recovery'])}. Not judged: peak ‖x‖ in the burst, IMSMC {d['imsmc_peak']:.3g}, "
-        f"robust {d['robust_peak']:.3g}, adaptive {d['adaptive_peak']:.3g}."
+        f"{fmt_steps(d['adaptive_recovery'])}. Burst window k = {DIST_START}…{DIST_STOP}: peak ‖x‖ IMSMC "
+        f"{d['imsmc_peak']:.3g}, robust {d['robust_peak']:.3g}, adaptive {d['adaptive_peak']:.3g}; IAE IMSMC "
+        f"{d['imsmc_burst_iae']:.3g}, robust {d['robust_burst_iae']:.3g}, adaptive {d['adaptive_burst_iae']:.3g}. "
+        f"Judged: {judged}."
     )
-    met = worse(d["robust_recovery"], a) and worse(d["adaptive_recovery"], a)
-    return reason_checked(d, text, met, d["surrogate_recovery"] == a, f"a recovery in {fmt_steps(a)}")
+    keys = {"recovery": ("recovery",), "burst": ("peak", "burst_iae")}
+    keys["recovery+burst"] = keys["recovery"] + keys["burst"]
+    pairs = {f"IMSMC's and {b}'s {k}": (d[f"imsmc_{k}"], d[f"{b}_{k}"]) for k in keys[judged] for b in ("robust", "adaptive")}
+    met = all(beats(x, y, tie) for x, y in pairs.values())
+    text += tie_note(pairs, tie)
+    return reason_checked(d, text, met, _same(d, keys[judged]), f"the same {judged}")
 
 
 @register_claim(
@@ -316,14 +342,23 @@ def judge_burst(d: Mapping[str, Any]) -> tuple[str, str]:
     "IMSMC overcomes the burst disturbance better.",
     "Sec. IV, Example 1, case 1, Fig. 1",
     "Recovery steps after the burst (as C5): holds if IMSMC's are smaller than both the robust and the adaptive "
-        f"law's. The peak ‖x‖ during the burst is reported, not judged.{REASON_TEXT}",
+        "law's. The burst window (peak ‖x‖ and IAE over k = 50…95) is reported beside it and judged under the "
+        f"free choice c7.judged (codesign claims --sensitivity).{REASON_TEXT}",
     CMD.format("C7") + "; codesign run example1-case1 --controllers robust,imsmc,adaptive",
     judge=judge_burst,
+    choices=(TOL, BURST, TIE),
+    baselines=("adaptive",),
 )
 def _measure_burst(runs: RunCache) -> dict[str, Any]:
     out = _measure_adaptive_recovery(runs)
-    out["surrogate_recovery"] = recovery_of(runs.get(CASE1, *SURROGATE))
+    sur = runs.get(CASE1, *SURROGATE)
+    out["surrogate_recovery"] = recovery_of(sur)
     out.update(imsmc_shape(runs.get(CASE1, "imsmc")))
+    for name, run in (("imsmc", runs.get(CASE1, "imsmc")), ("robust", runs.get(CASE1, "robust")),
+                      ("adaptive", runs.get(CASE1, "adaptive")), ("surrogate", sur)):
+        w = burst_window(run)
+        out[f"{name}_burst_iae"] = w["burst_iae"]
+        out.setdefault(f"{name}_peak", w["peak"])
     return out
 
 
@@ -331,8 +366,21 @@ def _no_larger(a: float | None, b: float | None) -> bool:
     return a is not None and (b is None or a <= b)
 
 
+CASE2_METRICS = Choice(
+    "c8.judged", "settling+recovery+iae", ("settling+recovery+iae", "+burst", "+burst+effort"),
+    "what 'more robust' judges: settling, recovery and IAE (fixed before measuring); also the burst window (peak "
+    "‖x‖ and IAE over k = 50…95); also the control effort (energy Σ‖u‖², max |u|)",
+)
+_C8_KEYS = {
+    "settling+recovery+iae": ("settling", "recovery", "iae"),
+    "+burst": ("settling", "recovery", "iae", "peak", "burst_iae"),
+    "+burst+effort": ("settling", "recovery", "iae", "peak", "burst_iae", "energy", "max_abs_u"),
+}
+
+
 def judge_case2(d: Mapping[str, Any]) -> tuple[str, str]:
-    """C8: at Δ = 2, IMSMC's settling, recovery and IAE are no larger than the robust law's; the reason check.
+    """C8: at Δ = 2, IMSMC's settling, recovery and IAE (and the metrics :data:`CASE2_METRICS`
+    adds) are no larger than the robust law's; the reason check.
 
     Parameters
     ----------
@@ -344,17 +392,21 @@ def judge_case2(d: Mapping[str, Any]) -> tuple[str, str]:
     (str, str)
         Verdict and evidence.
     """
-    keys = ("settling", "recovery", "iae")
+    judged = chosen(d, CASE2_METRICS)
+    keys = _C8_KEYS[judged]
     text = (
         f"Case 2 (Δ = 2): IMSMC settles at {fmt_settle(d['imsmc_settling'])}, recovers in "
         f"{fmt_steps(d['imsmc_recovery'])}, IAE {d['imsmc_iae']:.1f}; robust {fmt_settle(d['robust_settling'])}, "
         f"{fmt_steps(d['robust_recovery'])}, IAE {d['robust_iae']:.1f}. (Over a Δ × x(0) sweep: `codesign ablation`.)"
     )
+    if "imsmc_peak" in d:
+        text += (
+            f" Burst window: peak ‖x‖ IMSMC {d['imsmc_peak']:.3g}, robust {d['robust_peak']:.3g}; IAE "
+            f"{d['imsmc_burst_iae']:.3g}, {d['robust_burst_iae']:.3g}. Effort: energy {d['imsmc_energy']:.4g}, "
+            f"{d['robust_energy']:.4g}; max |u| {d['imsmc_max_abs_u']:.3g}, {d['robust_max_abs_u']:.3g}. Judged: {judged}."
+        )
     met = all(_no_larger(d[f"imsmc_{k}"], d[f"robust_{k}"]) for k in keys)
-    same = all(d[f"surrogate_{k}"] == d[f"imsmc_{k}"] for k in keys[:2]) and math.isclose(
-        d["surrogate_iae"], d["imsmc_iae"], rel_tol=1e-6
-    )
-    return reason_checked(d, text, met, same, "the same settling, recovery and IAE")
+    return reason_checked(d, text, met, _same(d, keys), "the same " + ", ".join(keys))
 
 
 @register_claim(
@@ -362,9 +414,11 @@ def judge_case2(d: Mapping[str, Any]) -> tuple[str, str]:
     "IMSMC is more robust at Δ = 2.",
     "Sec. IV, Example 1, case 2, Fig. 2",
     "Case 2: holds if IMSMC settles before and recovers after the burst, and its settling step, recovery steps "
-        f"and IAE (Σ‖x(k)‖) are each no larger than the robust law's.{REASON_TEXT}",
+        "and IAE (Σ‖x(k)‖) are each no larger than the robust law's. The burst window (peak, IAE over k = 50…95) "
+        f"and the effort (energy, max |u|) are reported and judged under the free choice c8.judged.{REASON_TEXT}",
     CMD.format("C8") + "; codesign ablation",
     judge=judge_case2,
+    choices=(TOL, SOLVER, CASE2_METRICS),
 )
 def _measure_case2(runs: RunCache) -> dict[str, Any]:
     out: dict[str, Any] = {}
@@ -374,6 +428,10 @@ def _measure_case2(runs: RunCache) -> dict[str, Any]:
         out[f"{key}_recovery"] = recovery_of(run)
         out[f"{key}_iae"] = run.metrics["iae"]
     out.update(imsmc_shape(runs.get(CASE2, "imsmc")))
+    for key, (ctrl, over) in {"imsmc": ("imsmc", ()), "robust": ("robust", ()), "surrogate": SURROGATE}.items():
+        run = runs.get(CASE2, ctrl, over)
+        out.update({f"{key}_{k}": v for k, v in burst_window(run).items()})
+        out.update({f"{key}_{k}": run.metrics[k] for k in ("energy", "max_abs_u")})
     return out
 
 

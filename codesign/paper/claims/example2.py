@@ -19,6 +19,8 @@ from codesign.paper.claims.common import (
     REASON_TEXT,
     RECONSTRUCTED,
     SURROGATE,
+    TIE,
+    TOL,
     imsmc_shape,
 )
 from codesign.paper.claims.example1 import judge_faster
@@ -84,11 +86,12 @@ def judge_phi0(d: Mapping[str, Any]) -> tuple[str, str]:
         "does not.",
     CMD.format("C9") + "; codesign mfac-phi0 --phi0 1:60:60",
     judge=judge_phi0,
+    baselines=("mfac",),
 )
 def _measure_phi0(runs: RunCache) -> dict[str, Any]:
     from codesign.paper.phi0 import sweep
 
-    rows = sweep(EX2, [], [float(v) for v in range(1, 61)])
+    rows = sweep(EX2, list(runs.overrides), [float(v) for v in range(1, 61)])
     div = [r["phi0"] for r in rows if r["diverged"] == "yes"]
     at40 = next(r for r in rows if r["phi0"] == 40.0)
     return {
@@ -109,6 +112,8 @@ def _measure_phi0(runs: RunCache) -> dict[str, Any]:
         f"mfac's (φ̂(0) = 40).{REASON_TEXT}",
     CMD.format("C10") + "; codesign run example2 --controllers imsmc,mfac",
     judge=judge_faster,
+    choices=(TOL, TIE),
+    baselines=("mfac",),
 )
 def _measure_faster_y(runs: RunCache) -> dict[str, Any]:
     study = runs.study(EX2)
@@ -158,6 +163,7 @@ def judge_model_use(d: Mapping[str, Any]) -> tuple[str, str]:
         "if it does not differ the claim holds.",
     CMD.format("C15"),
     judge=judge_model_use,
+    family=True,
 )
 def _measure_model_use(runs: RunCache) -> dict[str, Any]:
     """u(0) of IMSMC built on the nominal A and on a 10 % perturbed A, same state."""

@@ -24,6 +24,7 @@ from codesign.tables import jsonable, round_floats
 
 __all__ = [
     "VERDICTS",
+    "Choice",
     "Claim",
     "Entry",
     "RunCache",
@@ -33,32 +34,120 @@ __all__ = [
     "registered_claims",
     "claim_ids",
     "evaluate",
+    "judge_claim",
     "ledger_markdown",
     "ledger_json",
     "write_ledger",
-    "reproduce_extra",
 ]
 
 VERDICTS = ("holds", "does-not-hold", "holds-for-another-reason", "not-testable")
+
+
+@dataclass(frozen=True)
+class Choice:
+    """A free choice of a claim's criterion: its name, default, documented range and why.
+
+    ``keys`` are the study fields the choice sets (``--set key=value`` on every run of the
+    claim, e.g. ``metrics.tol``); a choice without keys is read by the claim's measure or
+    judge (:meth:`RunCache.option`, the ``choices`` of the measurement)."""
+
+    name: str
+    default: Any
+    values: tuple[Any, ...]
+    doc: str
+    keys: tuple[str, ...] = ()
+
+    def overrides(self, value: Any) -> tuple[str, ...]:
+        """``--set`` strings that give ``value`` (none for the default or a judge-only choice).
+
+        Parameters
+        ----------
+        value : Any
+            One of :attr:`values`.
+
+        Returns
+        -------
+        tuple of str
+            ``key=value`` strings (strings TOML-quoted).
+        """
+        if value == self.default:
+            return ()
+        text = f'"{value}"' if isinstance(value, str) else repr(value)
+        return tuple(f"{k}={text}" for k in self.keys)
+
+
+StudyTable = Callable[[str], dict[str, Any]]
 
 
 class RunCache:
     """Closed-loop runs by ``(study, controller, overrides)``, each simulated once.
 
     ``seed`` pre-fills it with runs made elsewhere on the studies' defaults, e.g. the
-    results ``codesign reproduce`` already has (``{study: {controller: run}}``)."""
+    results ``codesign reproduce`` already has (``{study: {controller: run}}``). A varied
+    cache (:meth:`varied`) applies ``overrides`` before each run's own, answers ``options``
+    (a claim's free choices, :class:`Choice`) and, with ``table``, builds each study from
+    ``table(name)`` (another plant in the study's settings, :mod:`codesign.family`)."""
 
-    def __init__(self, seed: Mapping[str, Mapping[str, ControllerRun]] | None = None) -> None:
+    def __init__(
+        self,
+        seed: Mapping[str, Mapping[str, ControllerRun]] | None = None,
+        overrides: Sequence[str] = (),
+        options: Mapping[str, Any] | None = None,
+        table: StudyTable | None = None,
+    ) -> None:
         self._runs: dict[tuple[str, str, tuple[str, ...]], ControllerRun] = {}
         self._studies: dict[tuple[str, tuple[str, ...]], Study] = {}
+        self.overrides, self.options, self.table = tuple(overrides), dict(options or {}), table
         for study, runs in (seed or {}).items():
             for name, run in runs.items():
                 self._runs[(study, name, ())] = run
 
+    def varied(self, choice: Choice, value: Any) -> RunCache:
+        """This cache with one choice changed; it shares the runs when the choice sets no field.
+
+        Parameters
+        ----------
+        choice : Choice
+            The choice.
+        value : Any
+            Its value.
+
+        Returns
+        -------
+        RunCache
+            The varied cache.
+        """
+        extra = choice.overrides(value)
+        out = RunCache(None, self.overrides + extra, {**self.options, choice.name: value}, self.table)
+        if not extra:
+            out._runs, out._studies = self._runs, self._studies
+        return out
+
+    def option(self, choice: Choice) -> Any:
+        """The value of ``choice`` in this cache (its default unless varied).
+
+        Parameters
+        ----------
+        choice : Choice
+            The choice.
+
+        Returns
+        -------
+        Any
+            Its value.
+        """
+        return self.options.get(choice.name, choice.default)
+
     def study(self, name: str, overrides: Sequence[str] = ()) -> Study:
         key = (name, tuple(overrides))
         if key not in self._studies:
-            self._studies[key] = load_study(name, list(overrides), warn=False)
+            todo = [*self.overrides, *overrides]
+            if self.table is None:
+                self._studies[key] = load_study(name, todo, warn=False)
+            else:
+                from codesign.study import apply_overrides, build_study
+
+                self._studies[key] = build_study(apply_overrides(self.table(name), todo), warn=False)
         return self._studies[key]
 
     def get(self, study: str, controller: str, overrides: Sequence[str] = ()) -> ControllerRun:
@@ -88,11 +177,15 @@ class Claim:
     measure: Measure
     judge: Judge
     command: str
+    choices: tuple[Choice, ...] = ()
+    baselines: tuple[str, ...] = ()
+    family: bool = False
 
 
-@dataclass(frozen=True)
+@dataclass
 class Entry:
-    """One row of the ledger (``claims.json`` holds these, in order)."""
+    """One row of the ledger (``claims.json`` holds these, in order). The last four are filled
+    by :mod:`~codesign.paper.claims.variations` and left out of the JSON while ``None``."""
 
     id: str
     claim: str
@@ -102,13 +195,25 @@ class Entry:
     verdict: str
     command: str
     measured: dict[str, Any]
+    by_reading: dict[str, str] | None = None
+    family: dict[str, int] | None = None
+    sensitivity: list[dict[str, Any]] | None = None
+    robust: bool | None = None
 
 
 _REGISTRY: dict[str, Claim] = {}
 
 
 def register_claim(
-    id: str, claim: str, source: str, criterion: str, command: str, judge: Judge
+    id: str,
+    claim: str,
+    source: str,
+    criterion: str,
+    command: str,
+    judge: Judge,
+    choices: Sequence[Choice] = (),
+    baselines: Sequence[str] = (),
+    family: bool = False,
 ) -> Callable[[Measure], Measure]:
     """Decorator: register the decorated ``measure`` as claim ``id`` (returned unchanged).
 
@@ -121,6 +226,12 @@ def register_claim(
         the command that re-checks it.
     judge : callable
         ``judge(measured) -> (verdict, evidence)``.
+    choices : sequence of Choice, optional
+        The criterion's free choices (re-judged by ``codesign claims --sensitivity``).
+    baselines : sequence of str, optional
+        Reconstructed baselines whose ``reading`` the verdict may depend on (``by_reading``).
+    family : bool, optional
+        Whether the claim can be judged on other plants (``codesign claims --family N``).
 
     Returns
     -------
@@ -131,7 +242,9 @@ def register_claim(
     def decorate(measure: Measure) -> Measure:
         if id in _REGISTRY:
             raise ValueError(f"claim {id} registered twice")
-        _REGISTRY[id] = Claim(id, claim, source, criterion, measure, judge, command)
+        _REGISTRY[id] = Claim(
+            id, claim, source, criterion, measure, judge, command, tuple(choices), tuple(baselines), family
+        )
         return measure
 
     return decorate
@@ -195,13 +308,32 @@ def evaluate(
             continue
         if progress:
             progress(f"[claims] {c.id}: {c.claim}")
-        measured = c.measure(runs)
-        verdict, evidence = c.judge(measured)
-        assert verdict in VERDICTS, verdict
-        out.append(
-            Entry(c.id, c.claim, c.source, c.criterion, evidence, verdict, c.command, jsonable(measured, finite=True))
-        )
+        verdict, evidence, measured = judge_claim(c, runs)
+        out.append(Entry(c.id, c.claim, c.source, c.criterion, evidence, verdict, c.command, measured))
     return out
+
+
+def judge_claim(c: Claim, runs: RunCache) -> tuple[str, str, dict[str, Any]]:
+    """Measure one claim through ``runs`` and judge it under the cache's choices.
+
+    Parameters
+    ----------
+    c : Claim
+        The claim.
+    runs : RunCache
+        The runs, possibly varied (:meth:`RunCache.varied`).
+
+    Returns
+    -------
+    (str, str, dict)
+        Verdict, evidence and the measurement (with ``choices``: the value of each free choice).
+    """
+    measured = c.measure(runs)
+    if c.choices:
+        measured["choices"] = {ch.name: runs.option(ch) for ch in c.choices}
+    verdict, evidence = c.judge(measured)
+    assert verdict in VERDICTS, verdict
+    return verdict, evidence, jsonable(measured, finite=True)
 
 
 def ledger_json(entries: Sequence[Entry]) -> str:
@@ -217,15 +349,46 @@ def ledger_json(entries: Sequence[Entry]) -> str:
     str
         ``claims.json``'s text.
     """
-    return json.dumps(round_floats([asdict(e) for e in entries]), indent=2, ensure_ascii=False) + "\n"
+    rows = [{k: v for k, v in asdict(e).items() if v is not None} for e in entries]
+    return json.dumps(round_floats(rows), indent=2, ensure_ascii=False) + "\n"
 
 
 def _cell(text: str) -> str:
     return text.replace("|", "\\|").replace("\n", " ")
 
 
+def _readings(e: Entry) -> str:
+    if not e.by_reading:
+        return "—"
+    return ", ".join(f"{r}: {v}" for r, v in e.by_reading.items())
+
+
+def _flags(e: Entry) -> str:
+    """Markers after a verdict: † depends on the reading, ‡ flipped by a free choice."""
+    dep = bool(e.by_reading) and len(set(e.by_reading.values())) > 1
+    return (" †" if dep else "") + (" ‡" if e.robust is False else "")
+
+
+def _variation_lines(entries: Sequence[Entry]) -> list[str]:
+    lines: list[str] = []
+    if any(e.sensitivity is not None for e in entries):
+        lines += ["", "## Sensitivity to the free choices", "", "| id | robust | flipped by |", "|---|---|---|"]
+        for e in entries:
+            flips = [f"{s['choice']} = {s['value']} → {s['verdict']}" for s in e.sensitivity or []
+                     if s["verdict"] != e.verdict]
+            lines.append(f"| {e.id} | {'yes' if e.robust else 'no'} | {_cell('; '.join(flips)) or '—'} |")
+    if any(e.family is not None for e in entries):
+        lines += ["", "## On a family of random plants (codesign.family)", "",
+                  "| id | plants | holds | does-not-hold | other |", "|---|---|---|---|---|"]
+        for e in entries:
+            f = e.family
+            row = [f["plants"], f["holds"], f["does_not_hold"], f["other"]] if f else ["not applicable"] + [""] * 3
+            lines.append(f"| {e.id} | " + " | ".join(str(v) for v in row) + " |")
+    return lines
+
+
 def ledger_markdown(entries: Sequence[Entry]) -> str:
-    """The ledger as Markdown: the table, then the criteria.
+    """The ledger as Markdown: the table, the criteria, and the variations that were judged.
 
     Parameters
     ----------
@@ -242,20 +405,23 @@ def ledger_markdown(entries: Sequence[Entry]) -> str:
         "# Claims ledger",
         "",
         "Each claim of the paper, the criterion fixed before measuring (below the table), what was measured and "
-        "the verdict. Re-check one claim with the command in its row.",
+        "the verdict. Re-check one claim with the command in its row. † the verdict depends on the baseline's "
+        "reading (column *by reading*); ‡ a free choice of the criterion flips it (section *Sensitivity*).",
         "",
         "Verdicts: " + ", ".join(f"{v} {n}" for v, n in counts.items()) + ".",
         "",
-        "| id | claim | source | verdict | evidence | command |",
-        "|---|---|---|---|---|---|",
+        "| id | claim | source | verdict | by reading | evidence | command |",
+        "|---|---|---|---|---|---|---|",
     ]
     for e in entries:
         cmd = "; ".join(f"`{c.strip()}`" for c in e.command.split(";"))
         lines.append(
-            f"| {e.id} | {_cell(e.claim)} | {_cell(e.source)} | **{e.verdict}** | {_cell(e.evidence)} | {_cell(cmd)} |"
+            f"| {e.id} | {_cell(e.claim)} | {_cell(e.source)} | **{e.verdict}**{_flags(e)} | {_cell(_readings(e))} "
+            f"| {_cell(e.evidence)} | {_cell(cmd)} |"
         )
     lines += ["", "## Criteria", ""]
     lines += [f"- **{e.id}**: {e.criterion}" for e in entries]
+    lines += _variation_lines(entries)
     return "\n".join(lines) + "\n"
 
 
@@ -277,24 +443,3 @@ def write_ledger(folder: Path, entries: Sequence[Entry]) -> None:
 
     write_text_atomic(Path(folder) / "claims.md", ledger_markdown(entries))
     write_text_atomic(Path(folder) / "claims.json", ledger_json(entries))
-
-
-def reproduce_extra(
-    folder: Path, studies: Mapping[str, Study], results: Mapping[str, Mapping[str, ControllerRun]]
-) -> None:
-    """The ``extra`` hook of :func:`codesign.paper.reproduce.reproduce`: the ledger, reusing its runs.
-
-    Parameters
-    ----------
-    folder : Path
-        reproduce's output folder.
-    studies : mapping
-        ``{name: Study}``.
-    results : mapping
-        ``{study: {controller: ControllerRun}}``.
-
-    Returns
-    -------
-    None
-    """
-    write_ledger(folder, evaluate(runs=RunCache(results)))

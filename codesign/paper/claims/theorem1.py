@@ -19,13 +19,19 @@ from codesign.paper.claims.common import (
     HOLDS,
     IMSMC_TEXT,
     MU0_RULE,
+    OMEGA,
     OTHER,
     SURROGATE,
+    TIE,
+    TOL,
     WARM,
+    beats,
+    cases_of,
+    chosen,
     degenerate,
     fmt_settle,
     imsmc_shape,
-    worse,
+    tie_note,
 )
 from codesign.paper.claims.ledger import RunCache, register_claim
 from codesign.runner import ControllerRun
@@ -57,7 +63,7 @@ def judge_band(d: Mapping[str, Any]) -> tuple[str, str]:
         Verdict and evidence.
     """
     parts, stays, applies, within = [], True, True, True
-    for case, c in d.items():
+    for case, c in cases_of(d).items():
         ok = c["reaching_step"] is not None and c["exits_before_burst"] == 0
         ok = ok and c["reentry_step"] is not None and c["exits_after_burst"] == 0
         stays &= ok
@@ -97,6 +103,8 @@ def judge_band(d: Mapping[str, Any]) -> tuple[str, str]:
         "and if δ̄ ≥ √nu ξT a band that holds holds-for-another-reason.",
     CMD.format("C11") + "; codesign run example1-case1 --controllers imsmc",
     judge=judge_band,
+    choices=(OMEGA,),
+    family=True,
 )
 def _measure_band(runs: RunCache) -> dict[str, Any]:
     from codesign.metrics import settled_from
@@ -202,7 +210,7 @@ def judge_stability(d: Mapping[str, Any]) -> tuple[str, str]:
         Verdict and evidence.
     """
     parts, ok, trivial = [], True, True
-    for case, c in d.items():
+    for case, c in cases_of(d).items():
         ok &= c["nominal_stable"] == c["distinct_G"] and c["certified"] == c["certify_checked"]
         trivial &= c["all_zero"]
         parts.append(
@@ -230,6 +238,7 @@ def judge_stability(d: Mapping[str, Any]) -> tuple[str, str]:
         "Holds if all do; holds-for-another-reason if the only G is 0 (A_g = A11, nothing co-designed).",
     CMD.format("C12"),
     judge=judge_stability,
+    family=True,
 )
 def _measure_c12(runs: RunCache) -> dict[str, Any]:
     return _measure_stability(())(runs)
@@ -244,6 +253,7 @@ def _measure_c12(runs: RunCache) -> dict[str, Any]:
         "gives no guarantee to fall back on, and the measurement decides.",
     CMD.format("C13") + "; codesign settling",
     judge=judge_stability,
+    family=True,
 )
 def _measure_c13(runs: RunCache) -> dict[str, Any]:
     return _measure_stability(WARM[1])(runs)
@@ -262,14 +272,18 @@ def judge_source(d: Mapping[str, Any]) -> tuple[str, str]:
     (str, str)
         Verdict and evidence.
     """
+    cases = cases_of(d)
     text = " ".join(
         f"{case}: IMSMC {fmt_settle(c['imsmc'])}, robust {fmt_settle(c['robust'])}, "
         f"robust + μ0 rule {fmt_settle(c['robust_mu0'])}, "
         f"robust + μ0 rule + G ≡ 0 {fmt_settle(c['robust_mu0_G0'])}; IMSMC's max |G(k+1)| = {c['max_abs_G']:g}."
-        for case, c in d.items()
+        for case, c in cases.items()
     )
-    faster = all(c["imsmc"] is not None and worse(c["robust"], c["imsmc"]) for c in d.values())
-    explained = all(degenerate(c) and c["robust_mu0_G0"] == c["imsmc"] for c in d.values())
+    tie = chosen(d, TIE)
+    text += tie_note({f"{k}: IMSMC and robust settle at the same step": (c["imsmc"], c["robust"])
+                      for k, c in cases.items()}, tie)
+    faster = all(c["imsmc"] is not None and beats(c["imsmc"], c["robust"], tie) for c in cases.values())
+    explained = all(degenerate(c) and c["robust_mu0_G0"] == c["imsmc"] for c in cases.values())
     if faster and not explained:
         return HOLDS, text
     return FAILS, (
@@ -289,6 +303,8 @@ def judge_source(d: Mapping[str, Any]) -> tuple[str, str]:
         "steps; does-not-hold if it does while IMSMC's G(k+1) ≡ 0.",
     CMD.format("C14") + "; codesign ablation",
     judge=judge_source,
+    choices=(TOL, TIE),
+    family=True,
 )
 def _measure_source(runs: RunCache) -> dict[str, Any]:
     out: dict[str, Any] = {}
