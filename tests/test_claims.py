@@ -132,10 +132,25 @@ def test_judges_of_single_comparisons_reach_their_verdicts() -> None:
     assert C.judge_adaptive_recovery(rec)[0] == FAILS
     assert C.judge_adaptive_recovery({**rec, "adaptive_recovery": None})[0] == HOLDS
 
-    burst = {**rec, "surrogate_recovery": 7, "max_abs_G": 0.0, "max_abs_L": 0.0}
+    assert "Tie: adaptive and robust" in C.judge_adaptive_recovery(rec)[1]
+    assert C.judge_adaptive_recovery({**rec, "choices": {"tie": "lenient"}})[0] == HOLDS
+
+    burst = {
+        **rec,
+        "surrogate_recovery": 7,
+        "surrogate_peak": 2.7,
+        "max_abs_G": 0.0,
+        "max_abs_L": 0.0,
+        **{f"{k}_burst_iae": v for k, v in (("imsmc", 70.0), ("robust", 18.0), ("adaptive", 110.0), ("surrogate", 70.0))},
+    }
     assert C.judge_burst(burst)[0] == OTHER
     assert C.judge_burst({**burst, "max_abs_L": 1.0})[0] == HOLDS
     assert C.judge_burst({**burst, "imsmc_recovery": 21})[0] == FAILS
+    # judged on the burst window, IMSMC's larger peak and IAE than robust's decide
+    assert C.judge_burst({**burst, "choices": {"c7.judged": "burst"}})[0] == FAILS
+    assert C.judge_burst({**burst, "robust_peak": 3.0, "robust_burst_iae": 80.0, "choices": {"c7.judged": "burst"}})[
+        0
+    ] == OTHER
 
     ch = {
         "imsmc_steady": 8.7,

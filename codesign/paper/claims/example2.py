@@ -149,8 +149,9 @@ def judge_model_use(d: Mapping[str, Any]) -> tuple[str, str]:
         return HOLDS, f"{text} The law does not depend on the model."
     return OTHER, (
         f"{text} IMSMC identifies nothing because it is given the nominal model (A, B in UBS-15/UBS-20, "
-        "D, E in Lemma 1); its prediction is model-based, and with L ≡ 0 the historical data add nothing. "
-        "The data-driven SMC is given only y."
+        "D, E in Lemma 1); its prediction is model-based"
+        + (", and with L ≡ 0 the historical data add nothing. " if d["max_abs_L"] == 0 else ". ")
+        + "The data-driven SMC is given only y."
     )
 
 

@@ -125,6 +125,7 @@ def _measure_band(runs: RunCache) -> dict[str, Any]:
         mu0 = np.asarray(run.trajectory.extra["mu0"], dtype=float)
         # steps k whose increment ϖ1(k) − ϖ1(k−1) (= varpi[k+1] − varpi[k]) lies inside a band segment
         ks = [k for lo, hi in ((k_r, DIST_START - 1), (k_e, K - 1)) if lo is not None for k in range(lo, hi)]
+        ks = [k for k in ks if k + 1 < len(varpi)]  # a run stopped by divergence is shorter
         dvarpi = float(np.linalg.norm(varpi[[k + 1 for k in ks]] - varpi[ks], axis=1).max()) if ks else math.nan
         bound = math.nan
         if ks and dvarpi < math.sqrt(nu) * xiT:

@@ -23,6 +23,7 @@ reuses one cache, and a choice that sets no study field reuses the headline runs
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -85,7 +86,9 @@ def rejudge(claim: Claim, caches: Iterable[tuple[Any, RunCache]]) -> list[tuple[
     out = []
     for label, runs in caches:
         try:
-            out.append((label, judge_claim(claim, runs)[0]))
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # cvxpy's "may be inaccurate": certificates are recomputed
+                out.append((label, judge_claim(claim, runs)[0]))
         except Exception:  # noqa: BLE001 - a variation the claim cannot be judged under is recorded, not fatal
             out.append((label, "error"))
     return out
