@@ -141,7 +141,8 @@ def test_judges_of_single_comparisons_reach_their_verdicts() -> None:
         "surrogate_peak": 2.7,
         "max_abs_G": 0.0,
         "max_abs_L": 0.0,
-        **{f"{k}_burst_iae": v for k, v in (("imsmc", 70.0), ("robust", 18.0), ("adaptive", 110.0), ("surrogate", 70.0))},
+        **{f"{k}_burst_iae": v for k, v in (("imsmc", 70.0), ("robust", 18.0), ("adaptive", 110.0))},
+        "surrogate_burst_iae": 70.0,
     }
     assert C.judge_burst(burst)[0] == OTHER
     assert C.judge_burst({**burst, "max_abs_L": 1.0})[0] == HOLDS

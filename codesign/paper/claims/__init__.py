@@ -38,7 +38,6 @@ from codesign.paper.claims.example1 import (
     judge_tuning,
 )
 from codesign.paper.claims.example2 import judge_model_use, judge_phi0
-from codesign.paper.claims.lemma1 import judge_lmi
 from codesign.paper.claims.ledger import (
     VERDICTS,
     Choice,
@@ -53,6 +52,7 @@ from codesign.paper.claims.ledger import (
     registered_claims,
     write_ledger,
 )
+from codesign.paper.claims.lemma1 import judge_lmi
 from codesign.paper.claims.theorem1 import judge_band, judge_source, judge_stability
 from codesign.paper.claims.variations import judge_ledger, reading_choice, reproduce_extra
 

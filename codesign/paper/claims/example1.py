@@ -20,6 +20,7 @@ from codesign.paper.claims.common import (
     FAILS,
     HOLDS,
     IMSMC_TEXT,
+    OMEGA,
     REASON_TEXT,
     RECONSTRUCTED,
     SETTLE_TEXT,
@@ -27,7 +28,6 @@ from codesign.paper.claims.common import (
     SURROGATE,
     TIE,
     TOL,
-    OMEGA,
     UNTESTABLE,
     WARM,
     beats,
@@ -296,8 +296,8 @@ def burst_window(run: ControllerRun) -> dict[str, float]:
 
 def _same(d: Mapping[str, Any], keys: tuple[str, ...]) -> bool:
     """The surrogate law's numbers equal IMSMC's on ``keys`` (floats to 1e-6)."""
-    a, b = [d[f"surrogate_{k}"] for k in keys], [d[f"imsmc_{k}"] for k in keys]
-    return all(x == y or (x is not None and y is not None and math.isclose(x, y, rel_tol=1e-6)) for x, y in zip(a, b))
+    pairs = [(d[f"surrogate_{k}"], d[f"imsmc_{k}"]) for k in keys]
+    return all(x == y or (x is not None and y is not None and math.isclose(x, y, rel_tol=1e-6)) for x, y in pairs)
 
 
 BURST = Choice(
@@ -331,7 +331,9 @@ def judge_burst(d: Mapping[str, Any]) -> tuple[str, str]:
     )
     keys = {"recovery": ("recovery",), "burst": ("peak", "burst_iae")}
     keys["recovery+burst"] = keys["recovery"] + keys["burst"]
-    pairs = {f"IMSMC's and {b}'s {k}": (d[f"imsmc_{k}"], d[f"{b}_{k}"]) for k in keys[judged] for b in ("robust", "adaptive")}
+    pairs = {
+        f"IMSMC's and {b}'s {k}": (d[f"imsmc_{k}"], d[f"{b}_{k}"]) for k in keys[judged] for b in ("robust", "adaptive")
+    }
     met = all(beats(x, y, tie) for x, y in pairs.values())
     text += tie_note(pairs, tie)
     return reason_checked(d, text, met, _same(d, keys[judged]), f"the same {judged}")
@@ -403,7 +405,8 @@ def judge_case2(d: Mapping[str, Any]) -> tuple[str, str]:
         text += (
             f" Burst window: peak ‖x‖ IMSMC {d['imsmc_peak']:.3g}, robust {d['robust_peak']:.3g}; IAE "
             f"{d['imsmc_burst_iae']:.3g}, {d['robust_burst_iae']:.3g}. Effort: energy {d['imsmc_energy']:.4g}, "
-            f"{d['robust_energy']:.4g}; max |u| {d['imsmc_max_abs_u']:.3g}, {d['robust_max_abs_u']:.3g}. Judged: {judged}."
+            f"{d['robust_energy']:.4g}; max |u| {d['imsmc_max_abs_u']:.3g}, {d['robust_max_abs_u']:.3g}. "
+            f"Judged: {judged}."
         )
     met = all(_no_larger(d[f"imsmc_{k}"], d[f"robust_{k}"]) for k in keys)
     return reason_checked(d, text, met, _same(d, keys), "the same " + ", ".join(keys))

@@ -78,7 +78,8 @@ def _measure_lmi(runs: RunCache) -> dict[str, Any]:
         for norm in NORMALISATION.values:
             try:
                 G = design_surface(model, solver, norm).G
-                designs[f"{solver}/{norm}"] = {"G": G.ravel().tolist(), "max_deviation": float(np.abs(G - PAPER_G).max())}
+                dev = float(np.abs(G - PAPER_G).max())
+                designs[f"{solver}/{norm}"] = {"G": G.ravel().tolist(), "max_deviation": dev}
             except DesignError:
                 designs[f"{solver}/{norm}"] = {"G": None, "max_deviation": None}
     lemma1 = {}
