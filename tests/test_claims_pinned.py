@@ -8,6 +8,8 @@ are pinned by verdict only; every other number comes from a zero-start, determin
 from __future__ import annotations
 
 import json
+import re
+from pathlib import Path
 
 import pytest
 
@@ -114,3 +116,11 @@ def test_family_run_counts_plants_and_skips_the_claims_it_cannot_judge(tmp_path)
 def test_family_size_is_checked_before_any_work(tmp_path, capsys) -> None:
     assert cli_main(["claims", "--family", "-1", "--out", str(tmp_path / "r")]) == 2
     assert "--family" in capsys.readouterr().err and not (tmp_path / "r").exists()
+
+
+def test_the_readme_ledger_table_shows_the_pinned_verdicts() -> None:
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    section = text[text.index("## The claims ledger") :]
+    section = section[: section.index("\n## ", 3)]
+    rows = re.findall(r"^\| (C\d+) \|.*?\| \*\*([a-z-]+)\*\*", section, flags=re.M)
+    assert dict(rows) == VERDICTS
