@@ -24,8 +24,8 @@ RECONSTRUCTED = "for our reconstruction of the baseline (docs/baselines.md)"
 # The free choices several criteria share, each with the range re-judged by `codesign claims --sensitivity`.
 TOL = Choice(
     "metrics.tol", 0.05, (0.02, 0.05, 0.1),
-    "settling/recovery tolerance on ‖x‖ (or |y|): the paper gives none; 0.02–0.1 brackets the 1–2 % of ‖x(0)‖ "
-    "a settling time usually means", ("metrics.tol",),
+    "settling/recovery tolerance on ‖x‖ (or |y|): the paper gives none; 0.02–0.1 is 0.4–2 % of Example 1's "
+    "‖x(0)‖ = 5.2 (the default 0.05: 1 %)", ("metrics.tol",),
 )
 OMEGA = Choice(
     "imsmc.Omega", 0.05, (0.02, 0.05, 0.1),

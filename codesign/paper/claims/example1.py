@@ -244,9 +244,9 @@ def judge_chattering(d: Mapping[str, Any]) -> tuple[str, str]:
 
 
 STEADY = Choice(
-    "chattering.steps", STEADY_STEPS, (25, 50, 100),
-    "length of the judged steady tail (the last n steps): 25–100 all lie after every law has recovered from the "
-    "burst (k ≥ 100)",
+    "chattering.steps", STEADY_STEPS, (25, 50, 75),
+    "length of the judged steady tail (the last n of 200 steps): 25–75 all start after every law has recovered "
+    "from the burst (k ≥ 125; the slowest recovery ends at k = 116)",
 )
 
 
