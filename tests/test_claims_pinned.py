@@ -124,3 +124,18 @@ def test_the_readme_ledger_table_shows_the_pinned_verdicts() -> None:
     section = section[: section.index("\n## ", 3)]
     rows = re.findall(r"^\| (C\d+) \|.*?\| \*\*([a-z-]+)\*\*", section, flags=re.M)
     assert dict(rows) == VERDICTS
+
+
+def test_tie_rule_and_choices_are_what_the_verdicts_rest_on() -> None:
+    from codesign.paper.claims.common import TIE, TOL, beats, tie_note
+    from codesign.paper.claims.ledger import RunCache
+
+    assert beats(7, 21) and not beats(21, 21) and beats(21, 21, "lenient") and not beats(None, None)
+    assert beats(50, None) and not beats(None, 50, "lenient") and beats(None, None, "lenient")
+    assert tie_note({"x": (3, 4)}, "strict") == "" and "tie = lenient" in tie_note({"x": (None, None)}, "lenient")
+    assert TOL.overrides(0.05) == () and TOL.overrides(0.02) == ("metrics.tol=0.02",)
+    base = RunCache()
+    judged_only = base.varied(TIE, "lenient")  # sets no study field: shares the headline runs
+    assert judged_only._runs is base._runs and judged_only.option(TIE) == "lenient" and base.option(TIE) == "strict"
+    assert base.varied(TOL, 0.02)._runs is not base._runs
+    assert base.varied(TOL, 0.02).study("example1-case1").metrics.tol == 0.02
