@@ -4,8 +4,11 @@ write the ledger (``claims.md``; ``claims.json`` with ``--json``)."""
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 from codesign.commands.common import progress
@@ -32,6 +35,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--force", action="store_true", help="replace an existing folder that is not a codesign output")
 
 
+@contextlib.contextmanager
+def _stdout_to_stderr() -> Iterator[None]:
+    """SCS prints to file descriptor 1 from C on some random plants; keep stdout for the ledger."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 def main(args: argparse.Namespace) -> int:
     from codesign.errors import ConfigError
     from codesign.paper.claims import judge_ledger, ledger_json, ledger_markdown, write_ledger
@@ -41,7 +57,8 @@ def main(args: argparse.Namespace) -> int:
         raise ConfigError("--family", f"expected a number of plants in 0..{MAX_FAMILY}, got {args.family}")
     only = [c.strip() for c in args.only.split(",") if c.strip()] if args.only else None
     t0 = time.perf_counter()
-    entries = judge_ledger(only, None, progress, args.family, args.seed, args.sensitivity)
+    with _stdout_to_stderr():
+        entries = judge_ledger(only, None, progress, args.family, args.seed, args.sensitivity)
     wall = time.perf_counter() - t0
     resolved = {"only": only, "run_time_s": round(wall, 3)}
     if args.family or args.sensitivity:
