@@ -356,9 +356,8 @@ def _measure_burst(runs: RunCache) -> dict[str, Any]:
     sur = runs.get(CASE1, *SURROGATE)
     out["surrogate_recovery"] = recovery_of(sur)
     out.update(imsmc_shape(runs.get(CASE1, "imsmc")))
-    for name, run in (("imsmc", runs.get(CASE1, "imsmc")), ("robust", runs.get(CASE1, "robust")),
-                      ("adaptive", runs.get(CASE1, "adaptive")), ("surrogate", sur)):
-        w = burst_window(run)
+    for name in ("imsmc", "robust", "adaptive", "surrogate"):
+        w = burst_window(sur if name == "surrogate" else runs.get(CASE1, name))
         out[f"{name}_burst_iae"] = w["burst_iae"]
         out.setdefault(f"{name}_peak", w["peak"])
     return out
@@ -425,17 +424,16 @@ def judge_case2(d: Mapping[str, Any]) -> tuple[str, str]:
 )
 def _measure_case2(runs: RunCache) -> dict[str, Any]:
     out: dict[str, Any] = {}
+    later: dict[str, Any] = {}  # after the original keys, so that claims.json keeps its key order
     for key, (ctrl, over) in {"imsmc": ("imsmc", ()), "robust": ("robust", ()), "surrogate": SURROGATE}.items():
         run = runs.get(CASE2, ctrl, over)
         out[f"{key}_settling"] = run.metrics["settling_step"]
         out[f"{key}_recovery"] = recovery_of(run)
         out[f"{key}_iae"] = run.metrics["iae"]
+        later.update({f"{key}_{k}": v for k, v in burst_window(run).items()})
+        later.update({f"{key}_{k}": run.metrics[k] for k in ("energy", "max_abs_u")})
     out.update(imsmc_shape(runs.get(CASE2, "imsmc")))
-    for key, (ctrl, over) in {"imsmc": ("imsmc", ()), "robust": ("robust", ()), "surrogate": SURROGATE}.items():
-        run = runs.get(CASE2, ctrl, over)
-        out.update({f"{key}_{k}": v for k, v in burst_window(run).items()})
-        out.update({f"{key}_{k}": run.metrics[k] for k in ("energy", "max_abs_u")})
-    return out
+    return {**out, **later}
 
 
 def judge_tuning(d: Mapping[str, Any]) -> tuple[str, str]:
