@@ -38,6 +38,7 @@ __all__ = [
     "write_marker",
     "read_marker",
     "owned_output",
+    "public_mode",
 ]
 
 MARKER = ".codesign-run"
@@ -263,3 +264,31 @@ def owned_output(folder: Path) -> tuple[bool, list[str]]:
             return False, []
     listed = set(marker["files"])  # type: ignore[arg-type]
     return True, [f for f in _files(folder) if f != MARKER and f not in listed]
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)  # read it (there is no getter) and put it back at once
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _umask()  # once, at import: os.umask is process-wide, so not per call
+
+
+def public_mode(folder: bool = False) -> int:
+    """The mode an ordinary ``open``/``mkdir`` would give under the process's umask.
+
+    Temporary files and folders (``tempfile.mkstemp``/``mkdtemp``) are created 0600/0700;
+    what is renamed into place as a result gets this mode instead.
+
+    Parameters
+    ----------
+    folder : bool, optional
+        For a folder (0777 before the umask) rather than a file (0666).
+
+    Returns
+    -------
+    int
+        The permission bits.
+    """
+    return (0o777 if folder else 0o666) & ~_UMASK

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from codesign.errors import ConfigError
+from codesign.paths import public_mode
 from codesign.plant import DisturbanceWindow
 
 __all__ = ["RunFolder", "load_run_folder", "parse_xlim", "replot", "MAX_CSV_BYTES", "FORMATS"]
@@ -193,6 +194,7 @@ def replot(
     names = _pick(controllers, sorted(run.runs, key=_legend_order), "--controllers")
     series = _pick(panels, run.panels, "--panels")
     fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=out.suffix)
+    os.fchmod(fd, public_mode())
     os.close(fd)
     try:
         plot_panels({n: run.runs[n] for n in names}, series, run.windows, Path(tmp), title=run.title,

@@ -30,7 +30,7 @@ import numpy as np
 import tomli_w
 
 from codesign.errors import CodesignError
-from codesign.paths import check_free, check_target, content_run_id, owned_output, write_marker
+from codesign.paths import check_free, check_target, content_run_id, owned_output, public_mode, write_marker
 from codesign.runner import ControllerRun
 from codesign.tables import csv_cell, round_floats
 
@@ -135,6 +135,7 @@ def write_text_atomic(path: Path, text: str) -> None:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        os.fchmod(fd, public_mode())
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
             fh.write(text)
         os.replace(tmp, path)
@@ -237,6 +238,7 @@ def atomic_dir(target: Path, force: bool = False) -> Iterator[Path]:
             data = json.loads(prov.read_text(encoding="utf-8"))
             prov.write_text(json.dumps({**data, "run_id": run_id}, indent=2) + "\n", encoding="utf-8")
         write_marker(tmp, run_id)
+        os.chmod(tmp, public_mode(folder=True))
         if target.exists():
             old = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.old-"))
             os.replace(target, old / "x")
