@@ -26,6 +26,7 @@ DEFAULTS: dict[str, int] = {
     "runs": 100_000,
     "phi0": 1_000,
     "samples": 200_000_000,
+    "ensemble": 1_000,
 }
 
 #: name → what it bounds (docs/reliability.md lists these)
@@ -36,6 +37,7 @@ DOCS: dict[str, str] = {
     "runs": "runs of one sweep",
     "phi0": "φ̂(0) values of one `codesign mfac-phi0`",
     "samples": "steps × controllers of one study, all trajectories are kept in memory",
+    "ensemble": "members of one `--ensemble`, each a full run per controller",
 }
 
 

@@ -282,7 +282,7 @@ CATALOGUE: tuple[BadInput, ...] = (
          message="plant.A: expected at most 2 (states of a plant, the size of plant.A; raise with --limit states=N), "
          "got 3", category=LIMITS),
     _run("example1-case1", "--limit", "bogus=1",
-         message="--limit: expected NAME=VALUE with NAME one of steps, states, imsmc.N, runs, phi0, samples, "
+         message="--limit: expected NAME=VALUE with NAME one of steps, states, imsmc.N, runs, phi0, samples, ensemble, "
          "got 'bogus=1'", category=LIMITS),
     BadInput(LIMITS, ("sweep", "example1-case1", "--store", "{tmp}/s.db", "--delta", "0:1:1000000000"),
              "sweep: expected at most 100,000 (runs of one sweep; raise with --limit runs=N), got 3,000,000,000"),

@@ -16,7 +16,7 @@ def add_study_arguments(p: argparse.ArgumentParser, study_required: bool = True)
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a study field by dotted path (repeatable), e.g. robust.mu0=0.2")
     p.add_argument("--limit", dest="limits", action="append", default=[], metavar="NAME=N",
-                   help="raise a size limit (repeatable): steps, states, imsmc.N, runs, phi0, samples "
+                   help="raise a size limit (repeatable): steps, states, imsmc.N, runs, phi0, samples, ensemble "
                    "(docs/reliability.md)")
 
 

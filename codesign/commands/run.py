@@ -18,18 +18,28 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, help="output folder (default: runs/<study>)")
     p.add_argument("--no-plot", action="store_true", help="do not write the figure")
     p.add_argument("--force", action="store_true", help="replace an existing folder that is not a codesign output")
+    p.add_argument("--ensemble", type=int, metavar="N",
+                   help="run each controller N times from jittered x(0); writes ensemble.csv (codesign.ensemble)")
+    p.add_argument("--jitter", type=float, metavar="EPS",
+                   help="relative jitter on x(0) for --ensemble (default 1e-12, seeded by the study's seed)")
 
 
 def main(args: argparse.Namespace) -> int:
     from codesign.figures import plot_panels
     from codesign.results import atomic_dir, check_out, run_bytes, write_run
+    from codesign.ensemble import DEFAULT_JITTER, check_ensemble, run_ensemble, write_ensemble
     from codesign.runner import run_study
 
+    ens = None
+    if args.ensemble is not None or args.jitter is not None:
+        ens = check_ensemble(args.ensemble if args.ensemble is not None else 1,
+                             DEFAULT_JITTER if args.jitter is None else args.jitter)
     raw = load_study_dict(args.study)
     if "compare" in raw:  # a grid study (codesign.paper.compare), e.g. formulations-compare
         from codesign.paper.compare import run_compare
 
         refuse_option("--controllers", args.controllers, "a [compare] study runs its own grid of formulations")
+        refuse_option("--ensemble", args.ensemble, "a [compare] study: use --set compare.ensemble=N")
         run_compare(raw, args.overrides, args.out, args.force, args.no_plot, progress=progress)
         return 0
     data = apply_overrides(raw, args.overrides)
@@ -39,10 +49,16 @@ def main(args: argparse.Namespace) -> int:
     study = build_study(data)
     out = args.out or Path("runs") / study.name
     check_out(out, force=args.force, need=run_bytes(study))  # before the runs, and room for the files
-    runs = run_study(study, progress=lambda n: progress(f"[{study.name}] running {n} …"))
+    say = lambda n: progress(f"[{study.name}] running {n} …")  # noqa: E731
+    if ens is None:
+        runs, members = run_study(study, progress=say), None
+    else:
+        runs, members = run_ensemble(study, study.controllers, *ens, progress=say)
     with atomic_dir(out, force=args.force) as tmp:
         write_run(tmp, study.raw, runs, output=study.output, seed=study.seed,
                   extra_provenance={"simulator": study.simulator.record()})
+        if members is not None:
+            write_ensemble(tmp, members, ens[1], study.seed)
         if not args.no_plot:
             panels = [f"x{i + 1}" for i in range(study.plant.nx)] + [f"u{i + 1}" for i in range(study.plant.nu)]
             panels += [f"s{i + 1}" for i in range(study.plant.nu)]
