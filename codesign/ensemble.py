@@ -34,7 +34,7 @@ from codesign.study import Study
 
 __all__ = [
     "DEFAULT_JITTER", "MEMBER_COLUMNS", "check_ensemble", "jitter_x0", "member_row", "run_ensemble", "summarize",
-    "describe", "ensemble_csv", "write_ensemble",
+    "describe", "ensemble_csv", "write_ensemble", "collapse_members",
 ]
 
 #: relative jitter on x(0): a few hundred ulps, the size of cross-machine round-off
@@ -182,7 +182,7 @@ def _stats(values: Sequence[float]) -> dict[str, float] | None:
     return {"median": float(np.median(a)), "min": float(a.min()), "max": float(a.max())}
 
 
-def summarize(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
+def summarize(rows: Sequence[Mapping[str, Any]], keys: Sequence[str] = _STATS) -> dict[str, dict[str, Any]]:
     """Per controller: members, success fraction, diverged and failed counts, and
     median/min/max of the settling step (settled members), the divergence step (diverged
     members), max |G(k+1)| and max |L| (all members with a value).
@@ -191,6 +191,8 @@ def summarize(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
     ----------
     rows : sequence of mappings
         Member rows (:data:`MEMBER_COLUMNS`; ``max_abs_L`` may be missing).
+    keys : sequence of str
+        The numeric columns summarised (default: settling and divergence step, max |G|, max |L|).
 
     Returns
     -------
@@ -208,9 +210,44 @@ def summarize(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
             "failed": sum(r["status"] not in ("ok", "diverged") for r in mine),
             "settled": sum(r.get("settling_step") is not None for r in mine),
         }
-        for key in _STATS:
+        for key in keys:
             entry[key] = _stats([r[key] for r in mine if r.get(key) is not None and np.isfinite(r[key])])
         out[name] = entry
+    return out
+
+
+def collapse_members(rows: Sequence[Mapping[str, Any]], axes: Sequence[str],
+                     keys: Sequence[str] = _STATS) -> list[dict[str, Any]]:
+    """Grid rows with a ``member`` index, one row per cell: member 0's row, and, where the
+    cell has more than one member, an ``ensemble`` entry (:func:`summarize` of its members).
+
+    Parameters
+    ----------
+    rows : sequence of mappings
+        Rows with the ``axes`` keys, ``member``, ``run_status`` (ok, diverged, failed),
+        ``stop_step`` and the ``keys``.
+    axes : sequence of str
+        The keys that name a cell.
+    keys : sequence of str
+        The numeric columns summarised.
+
+    Returns
+    -------
+    list of dict
+        In the order of the cells' member-0 rows.
+    """
+    groups: dict[tuple, list[Mapping[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault(tuple(r.get(a) for a in axes), []).append(r)
+    out = []
+    for members in groups.values():
+        first = dict(next(r for r in members if not r.get("member")))
+        if len(members) > 1:
+            flat = [{**r, "controller": "cell", "status": r.get("run_status", r.get("status")),
+                     "stop_step": r.get("stop_step") if r.get("run_status") == "diverged" else None}
+                    for r in members]
+            first["ensemble"] = summarize(flat, keys)["cell"]
+        out.append(first)
     return out
 
 

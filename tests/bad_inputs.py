@@ -281,9 +281,17 @@ CATALOGUE: tuple[BadInput, ...] = (
     _run("example1-case1", "--limit", "states=2",
          message="plant.A: expected at most 2 (states of a plant, the size of plant.A; raise with --limit states=N), "
          "got 3", category=LIMITS),
+    _run("example1-case1", "--ensemble", "0", message="--ensemble: expected an integer >= 1, got 0", category=RANGES),
+    _run("example1-case1", "--ensemble", "5000",
+         message="--ensemble: expected at most 1,000 (members of one `--ensemble`, each a full run per controller; "
+         "raise with --limit ensemble=N), got 5,000", category=LIMITS),
+    _run("example1-case1", "--ensemble", "3", "--jitter", "nan",
+         message="--jitter: expected a finite number >= 0, got nan", category=RANGES),
+    _run("example1-case1", "--jitter", "-1e-9", message="--jitter: expected a finite number >= 0, got -1e-09",
+         category=RANGES),
     _run("example1-case1", "--limit", "bogus=1",
-         message="--limit: expected NAME=VALUE with NAME one of steps, states, imsmc.N, runs, phi0, samples, ensemble, "
-         "got 'bogus=1'", category=LIMITS),
+         message="--limit: expected NAME=VALUE with NAME one of steps, states, imsmc.N, runs, phi0, samples, "
+         "ensemble, got 'bogus=1'", category=LIMITS),
     BadInput(LIMITS, ("sweep", "example1-case1", "--store", "{tmp}/s.db", "--delta", "0:1:1000000000"),
              "sweep: expected at most 100,000 (runs of one sweep; raise with --limit runs=N), got 3,000,000,000"),
     BadInput(LIMITS, ("mfac-phi0", "--phi0", "1:2:100000000", "--out", "{tmp}/out"),

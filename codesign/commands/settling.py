@@ -22,6 +22,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="study override applied to every run (repeatable), e.g. imsmc.formulation=...")
     p.add_argument("--out", type=Path, help="also write the table to this Markdown file")
+    p.add_argument("--ensemble", type=int, default=1, metavar="N",
+                   help="run each warm-started row N times from jittered x(0) and report the distribution "
+                   "(docs/results/settling.md uses 10)")
+    p.add_argument("--jitter", type=float, default=None, metavar="EPS",
+                   help="relative jitter on x(0) for --ensemble (default 1e-12, seeded by the study's seed)")
 
 
 def _split(text: str, field: str) -> list[str]:
@@ -32,12 +37,16 @@ def _split(text: str, field: str) -> list[str]:
 
 
 def main(args: argparse.Namespace) -> int:
+    from codesign.ensemble import DEFAULT_JITTER, check_ensemble
     from codesign.paper.settling import markdown_table, settling_rows
+
+    n, eps = check_ensemble(args.ensemble, DEFAULT_JITTER if args.jitter is None else args.jitter)
 
     studies = _split(args.studies, "--studies")
     solvers = _split(args.solvers, "--solvers")
     inits = _split(args.inits, "--inits")
-    table = markdown_table(settling_rows(studies, solvers, inits, args.overrides, progress=progress))
+    table = markdown_table(settling_rows(studies, solvers, inits, args.overrides, progress=progress, ensemble=n,
+                                         jitter=eps))
     print(table, end="")
     if args.out is not None:
         from codesign.results import write_text_atomic

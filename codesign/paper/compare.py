@@ -9,22 +9,28 @@ A compare study names the axes of a grid instead of a plant::
     solvers = ["gauss-newton", "lm", "ipopt", "sqpmethod"]
     inits = ["zero", "warm"]
     workers = 2                                        # local processes (1 = in this process)
+    ensemble = 1                                       # members per warm cell (codesign.ensemble)
+    jitter = 1e-12                                     # their relative jitter on x(0)
     [compare.formulation_params.bounded-g]             # per-formulation parameters (optional)
     bound = 1.0
 
 Every formulation × solver × init × case runs ``imsmc`` once; a solver that refuses a
-formulation (:class:`codesign.errors.SolverError`) is left out and listed. ``--set compare.KEY=V``
+formulation (:class:`codesign.errors.SolverError`) is left out and listed. With ``ensemble = n > 1``
+every warm-started cell (a chaotic loop) runs n times from jittered x(0) (:mod:`codesign.ensemble`);
+its cell reports the distribution. ``--set compare.KEY=V``
 changes an axis; any other ``--set`` is applied to every case (``--set steps=100``).
 
 Output folder: ``compare.csv`` (deterministic: no timings), ``compare.timing.csv`` (median
 per-step solver time), ``compare.md`` (the table, timing included), ``compare-summary.md``
 (outcome per formulation × case × solver, one table per init), ``compare.png``,
-``study.toml``, ``provenance.json``; written atomically.
+``study.toml``, ``provenance.json`` (and ``compare-ensemble.csv``, every member's row, with an ensemble);
+written atomically.
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import math
 import warnings
@@ -48,7 +54,13 @@ COLUMNS = (
     "chattering", "max_abs_u", "max_G_norm", "fallback_steps", "ill_posed_steps", "unattained_steps",
 )
 TIMING_COLUMNS = ("case", "formulation", "solver", "init", "median_solve_us")
-KEYS = {"studies", "formulations", "solvers", "inits", "workers", "formulation_params"}
+KEYS = {"studies", "formulations", "solvers", "inits", "workers", "formulation_params", "ensemble", "jitter"}
+#: the keys that name one cell of the grid
+AXES = ("case", "controller", "formulation", "solver", "init")
+#: what an ensemble cell summarises (codesign.ensemble.collapse_members)
+ENSEMBLE_KEYS = ("settling_step", "stop_step", "max_abs_G", "max_abs_G_tried", "max_G_norm", "fallback_steps")
+ENSEMBLE_COLUMNS = ("case", "formulation", "solver", "init", "member", "run_status", "settling_step", "stop_step",
+                    "max_abs_G", "max_abs_L", "max_G_norm", "fallback_steps")
 Progress = Callable[[str], None] | None
 
 
@@ -77,6 +89,10 @@ def _axes(table: Mapping[str, Any]) -> dict[str, Any]:
     if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
         raise ConfigError("compare.workers", f"expected an integer >= 1, got {workers!r}")
     out["workers"] = workers
+    from codesign.ensemble import DEFAULT_JITTER, check_ensemble
+
+    out["ensemble"], out["jitter"] = check_ensemble(table.get("ensemble", 1), table.get("jitter", DEFAULT_JITTER),
+                                                    "compare.ensemble")
     fp = table.get("formulation_params", {})
     if not isinstance(fp, Mapping):
         raise ConfigError("compare.formulation_params", "expected a table of tables")
@@ -92,6 +108,8 @@ def grid_cells(
     case_overrides: Sequence[str] = (),
     formulation_params: Mapping[str, Mapping[str, Any]] | None = None,
     robust: bool = False,
+    ensemble: int = 1,
+    jitter: float = 0.0,
 ) -> list[dict[str, Any]]:
     """The grid, in axis order: per case, the robust law first (if ``robust``), then ``imsmc``
     for every formulation × solver × init (formulation ``None``: the study's own).
@@ -108,11 +126,15 @@ def grid_cells(
         Per-formulation ``imsmc.formulation_params``.
     robust : bool
         Add one robust-law cell per case.
+    ensemble : int
+        Members of each warm-started cell (member 0 unjittered; :mod:`codesign.ensemble`).
+    jitter : float
+        Their relative jitter on x(0).
 
     Returns
     -------
     list of dict
-        One JSON-like cell per run (``case, controller, formulation, solver, init, sets``).
+        One JSON-like cell per run (``case, controller, formulation, solver, init, sets, member, jitter``).
     """
     fparams = formulation_params or {}
     cells = []
@@ -120,15 +142,16 @@ def grid_cells(
         base = {"case": case, "case_sets": list(case_overrides)}
         if robust:
             cells.append({**base, "controller": "robust", "formulation": None, "solver": None, "init": None,
-                          "sets": []})
+                          "sets": [], "member": 0, "jitter": 0.0})
         for f in formulations:
             for s in solvers:
                 for i in inits:
                     sets = [] if f is None else [f'imsmc.formulation="{f}"']
                     sets += [f'imsmc.solver="{s}"', f'imsmc.init="{i}"']
                     sets += [f"imsmc.formulation_params.{k}={json.dumps(v)}" for k, v in fparams.get(f, {}).items()]
-                    cells.append({**base, "controller": "imsmc", "formulation": f, "solver": s, "init": i,
-                                  "sets": sets})
+                    for m in range(ensemble if i == "warm" else 1):
+                        cells.append({**base, "controller": "imsmc", "formulation": f, "solver": s, "init": i,
+                                      "sets": sets, "member": m, "jitter": jitter})
     return cells
 
 
@@ -150,11 +173,16 @@ def run_cell(cell: Mapping[str, Any]) -> dict[str, Any]:
     from codesign.runner import run_controller
     from codesign.study import load_study
 
-    row: dict[str, Any] = {k: cell[k] for k in ("case", "controller", "formulation", "solver", "init")}
+    from codesign.ensemble import jitter_x0
+
+    row: dict[str, Any] = {k: cell[k] for k in AXES}
+    row["member"] = member = cell.get("member", 0)
     try:
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore")  # case 2's Δ = 2 lies outside ΔᵀΔ ≤ I on purpose
             study = load_study(cell["case"], [*cell["case_sets"], *cell["sets"]], warn=False)
+            if member:
+                study = dataclasses.replace(study, x0=jitter_x0(study.x0, cell["jitter"], study.seed, member))
             run = run_controller(study, cell["controller"])
     except SolverError as exc:
         return {**row, "refused": str(exc)}
@@ -178,6 +206,7 @@ def run_cell(cell: Mapping[str, Any]) -> dict[str, Any]:
         "max_abs_u": m["max_abs_u"],
         "max_G_norm": m.get("max_G_norm"),
         "max_abs_G": m["max_abs_G"] if "max_abs_G" in m else law_extent(run)[0],
+        "max_abs_L": law_extent(run)[1],
         "max_abs_G_tried": m.get("max_abs_G_tried"),
         "fallback_steps": m.get("fallback_steps"),
         "ill_posed_steps": m.get("ill_posed_steps"),
@@ -262,8 +291,8 @@ def grid_rows(
     results.sort(key=lambda r: int(r["config_hash"]))
     rows = []
     for r in results:
-        rows.append(r.get("row") or _failed({k: r["config"][k] for k in ("case", "controller", "formulation",
-                                                                            "solver", "init")}, r["error"]))
+        rows.append(r.get("row") or _failed({**{k: r["config"][k] for k in AXES},
+                                             "member": r["config"].get("member", 0)}, r["error"]))
     return [r for r in rows if "refused" not in r], [r for r in rows if "refused" in r]
 
 
@@ -284,11 +313,12 @@ def compare_rows(
     Returns
     -------
     (list of dict, list of dict)
-        Rows and refused cells.
+        Rows (one per member; :func:`codesign.ensemble.collapse_members` makes one per cell)
+        and refused cells.
     """
     ax = _axes(table)
     cells = grid_cells(ax["studies"], ax["formulations"], ax["solvers"], ax["inits"], case_overrides,
-                       ax["formulation_params"])
+                       ax["formulation_params"], ensemble=ax["ensemble"], jitter=ax["jitter"])
     return grid_rows(cells, ax["workers"], progress)
 
 
@@ -321,6 +351,11 @@ def markdown(rows: Sequence[Mapping[str, Any]], refused: Sequence[Mapping[str, A
 
 
 def _cell(r: Mapping[str, Any]) -> str:
+    if "ensemble" in r:
+        from codesign.ensemble import describe
+
+        e = r["ensemble"]
+        return f"{describe(e)}; settled {describe(e, 'settling')}; ‖G‖≤{describe(e, 'max_G_norm')}"
     if r["status"] != "ok":
         return r["status"].replace("diverged at k=", "div@")
     settle = "never" if r.get("settling_step") is None else f"k={r['settling_step']}"
@@ -436,7 +471,10 @@ def run_compare(data: Mapping[str, Any], overrides: Sequence[str], out: Path | N
             node[path[-1]] = value
         else:
             case_sets.append(text)
-    rows, refused = compare_rows(data["compare"], case_sets, progress)
+    from codesign.ensemble import collapse_members
+
+    members, refused = compare_rows(data["compare"], case_sets, progress)
+    rows = collapse_members(members, AXES, ENSEMBLE_KEYS)
     name = check_name(data.get("name", "compare"))
     target = out or Path("runs") / name
     with atomic_dir(target, force=force) as tmp:
@@ -444,6 +482,8 @@ def run_compare(data: Mapping[str, Any], overrides: Sequence[str], out: Path | N
         write_text_atomic(tmp / "compare.timing.csv", csv_text(rows, TIMING_COLUMNS))
         write_text_atomic(tmp / "compare.md", markdown(rows, refused))
         write_text_atomic(tmp / "compare-summary.md", pivot_markdown(rows))
+        if len(members) > len(rows):
+            write_text_atomic(tmp / "compare-ensemble.csv", csv_text(members, ENSEMBLE_COLUMNS))
         write_text_atomic(tmp / "study.toml", tomli_w.dumps({**data, "case_overrides": case_sets}))
         write_json(tmp / "provenance.json", provenance(extra={"runs": len(rows), "refused": len(refused)}))
         if not no_plot:

@@ -5,7 +5,9 @@ own, or ``imsmc.formulation`` set by an override) plus one robust-law run per st
 table shows the settling step (``metrics.settling_step``: first k after which ‖x‖ ≤ tol until
 the disturbance starts), the run status, the number of fallback steps, the largest |G| the
 law used and the largest |G| a solver proposed (accepted or not). No timings: the table is
-deterministic and can be committed.
+deterministic and can be committed, except the warm-started rows: that loop is ill-posed and
+amplifies round-off, so with ``ensemble = n > 1`` each warm row runs n times from jittered x(0)
+(:mod:`codesign.ensemble`) and reports the distribution (counts, median [min–max]).
 """
 
 from __future__ import annotations
@@ -14,14 +16,18 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from codesign.errors import SolverError
-from codesign.paper.compare import grid_cells, grid_rows
+from codesign.ensemble import DEFAULT_JITTER, collapse_members, describe
+from codesign.paper.compare import AXES, ENSEMBLE_KEYS, grid_cells, grid_rows
 from codesign.tables import md_cell
 
-__all__ = ["DEFAULT_STUDIES", "DEFAULT_SOLVERS", "DEFAULT_INITS", "settling_rows", "markdown_table"]
+__all__ = ["DEFAULT_STUDIES", "DEFAULT_SOLVERS", "DEFAULT_INITS", "DEFAULT_ENSEMBLE", "settling_rows",
+           "markdown_table"]
 
 DEFAULT_STUDIES = ("example1-case1", "example1-case2")
 DEFAULT_SOLVERS = ("gauss-newton", "lm", "ipopt", "sqpmethod")
 DEFAULT_INITS = ("zero", "warm")
+#: members per warm row of the documented table (docs/results/settling.md): ~1 s per member
+DEFAULT_ENSEMBLE = 10
 
 HEAD = ("study", "law", "solver", "init", "settling step", "status", "fallback steps", "max abs G used",
         "max abs G proposed")
@@ -29,6 +35,13 @@ KEYS = ("study", "law", "solver", "init", "settling", "status", "fallback", "max
 
 
 def _row(r: Mapping[str, Any]) -> dict[str, Any]:
+    if "ensemble" in r:
+        e = r["ensemble"]
+        return {
+            "study": r["case"], "law": r["controller"], "solver": r["solver"], "init": r["init"],
+            "settling": describe(e, "settling"), "status": describe(e), "fallback": describe(e, "fallback_steps"),
+            "max_G": describe(e, "max_abs_G"), "max_G_tried": describe(e, "max_abs_G_tried"),
+        }
     robust = r["controller"] == "robust"
     status = "ok" if r["run_status"] == "ok" else f"{r['run_status']} at k={r.get('stop_step')}"
     return {
@@ -50,6 +63,8 @@ def settling_rows(
     inits: Sequence[str],
     overrides: Sequence[str],
     progress: Callable[[str], None] | None = None,
+    ensemble: int = 1,
+    jitter: float = DEFAULT_JITTER,
 ) -> list[dict[str, Any]]:
     """One row per (study, law): the numbers the table shows.
 
@@ -61,16 +76,21 @@ def settling_rows(
         ``--set`` strings applied to every run.
     progress : callable, optional
         Receives one line per run.
+    ensemble : int
+        Members per warm-started row (1: one run, as any other row).
+    jitter : float
+        Their relative jitter on x(0).
 
     Returns
     -------
     list of dict
         Per study: the robust law's row, then one per solver × init.
     """
-    rows, refused = grid_rows(grid_cells(studies, [None], solvers, inits, overrides, robust=True), 1, progress)
+    cells = grid_cells(studies, [None], solvers, inits, overrides, robust=True, ensemble=ensemble, jitter=jitter)
+    rows, refused = grid_rows(cells, 1, progress)
     if refused:
         raise SolverError(refused[0]["refused"])
-    return [_row(r) for r in rows]
+    return [_row(r) for r in collapse_members(rows, AXES, ENSEMBLE_KEYS)]
 
 
 def markdown_table(rows: Sequence[Mapping[str, Any]]) -> str:
