@@ -213,3 +213,28 @@ def test_run_batch_bad_config_is_a_failed_row(monkeypatch) -> None:  # noqa: ANN
     bad = {**configs[0], "delta": [[1.0, 2.0]]}  # wrong Δ shape
     out = run_batch(base, [configs[0], bad])
     assert out[0]["status"] == "ok" and out[1]["status"] == "failed" and "delta" in out[1]["error"]
+
+
+@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize("solver", ["gauss-newton", "lm"])
+def test_c_compiled_loop_matches_the_python_loop(case: str, solver: str, tmp_path, monkeypatch) -> None:  # noqa: ANN001
+    """The C path (CasADi codegen → the machine's C compiler → ``casadi.external``), not the
+    VM: same fixed-count iteration as the Python controller, same trajectories to 1e-9 and the
+    same fallback/band/clip counts over 200 steps, zero start, both Example 1 cases."""
+    if cm.c_compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("CODESIGN_CACHE", str(tmp_path))
+    plant = paper_plant(CASES[case])
+    params = {"solver": solver, "solver_options": {"fixed_iters": 5}}
+    _, tr = _python(params, plant)
+    law = _law(params)
+    law.codegen = True  # require the compiler: a failed compile is an error, not a silent VM
+    assert law.loop_function.class_name() == "External"  # the loaded shared library
+    assert len(list(tmp_path.glob("imsmc_loop_200_*.so"))) == 1
+    run = law.run(plant, PAPER_X0)
+    assert run.status == tr.status == "ok"
+    for got, ref in ((run.x, tr.x), (run.u, tr.u), (run.s, tr.s)):
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9)
+    summary = law.summary(run)
+    for key in ("fallback_steps", "in_band_steps", "mu0_clipped_steps", "resolve_steps", "solver_iterations"):
+        assert summary[key] == tr.summary[key], key
