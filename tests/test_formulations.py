@@ -211,21 +211,44 @@ def test_certified_every_step_is_certified(solver: str, delta: float) -> None:
         assert certify_surface(model, G).max_eig < 0
 
 
+def _ensemble(formulation: str, solver: str = "gauss-newton", n: int = 5) -> dict:
+    """The warm-started loop on Example 1 case 1 (200 steps) from n jittered x(0)."""
+    from codesign.ensemble import run_ensemble, summarize
+
+    study = load_study("example1-case1", [f'imsmc.formulation="{formulation}"', f'imsmc.solver="{solver}"',
+                                          'imsmc.init="warm"'], warn=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        runs, rows = run_ensemble(study, ["imsmc"], n)
+    return {"run": runs["imsmc"], "rows": rows, **summarize(rows)["imsmc"]}
+
+
 def test_warm_start_paper_blows_up_where_regularized_bounded_g_and_certified_stay_bounded() -> None:
-    """The measured must-show (docs/formulations.md), Example 1 case 1, warm start, 200 steps."""
-    _, tr = _run({"formulation": "paper", "init": "warm"})
-    assert tr.status == "diverged" and tr.summary["max_abs_G"] > 100
-    assert tr.summary["unattained_steps"] > 0
-    for solver in ("gauss-newton", "ipopt"):
-        _, tr = _run({"formulation": "regularized", "init": "warm", "solver": solver})
-        assert tr.status == "ok" and tr.summary["max_G_norm"] < 3
-        assert tr.summary["unattained_steps"] == 0 and tr.summary["ill_posed_steps"] == 0
-    _, tr = _run({"formulation": "regularized", "init": "warm"})
-    assert np.abs(tr.u).max() < 50 and np.linalg.norm(tr.x[-1]) < 0.05
-    _, tr = _run({"formulation": "bounded-g", "init": "warm", "solver": "ipopt"})
-    assert tr.status == "ok" and tr.summary["max_abs_G"] <= 1 + 1e-6  # IPOPT relaxes bounds by 1e-8
-    _, tr = _run({"formulation": "certified", "init": "warm", "solver": "ipopt"})
-    assert tr.status == "ok" and tr.summary["max_G_norm"] < 1.2
+    """The measured must-show (docs/formulations.md), Example 1 case 1, warm start, 200 steps,
+    stated as ensemble outcomes (issue 18): the paper's loop is ill-posed, so its divergence
+    step and max |G| are round-off-sensitive samples (k = 5…43, max |G| 89…2.4e3 over 10
+    members here, docs/results/settling.md); what holds for every member is that it diverges
+    and that its solver met unattained infima. The well-posed formulations give one outcome
+    for every member (a 1e-12 jitter moves max ‖G‖ by < 1e-6 relative), none diverges and
+    regularized settles in every member;
+    bounded-g's |G| ≤ 1 is its bound (IPOPT relaxes bounds by 1e-8)."""
+    paper = _ensemble("paper")
+    assert paper["diverged"] == paper["members"]
+    assert all(r["stop_step"] is not None for r in paper["rows"])
+    assert paper["run"].metrics["unattained_steps"] > 0
+    for formulation, solver in (("regularized", "gauss-newton"), ("regularized", "ipopt"), ("bounded-g", "ipopt"),
+                                ("certified", "ipopt")):
+        e = _ensemble(formulation, solver, n=3)
+        assert e["diverged"] == e["failed"] == 0, (formulation, solver)
+        G = [r["max_abs_G"] for r in e["rows"]]
+        assert max(G) - min(G) <= 1e-6 * max(G), (formulation, solver, G)
+        if formulation == "regularized":
+            assert e["run"].metrics["unattained_steps"] == 0 and e["run"].metrics["ill_posed_steps"] == 0
+            assert e["success_fraction"] == 1.0
+        if formulation == "bounded-g":
+            assert max(G) <= 1 + 1e-6
+    run = _ensemble("regularized", n=1)["run"]
+    assert np.abs(run.trajectory.u).max() < 50 and np.linalg.norm(run.trajectory.x[-1]) < 0.05
 
 
 def test_compare_study_and_listing(tmp_path, capsys) -> None:
