@@ -28,8 +28,6 @@ README = (ROOT / "README.md").read_text(encoding="utf-8")
 SETTLING = (ROOT / "docs" / "results" / "settling.md").read_text(encoding="utf-8")
 ABLATION = (ROOT / "docs" / "results" / "ablation" / "ablation.md").read_text(encoding="utf-8")
 ROBUSTNESS = (ROOT / "docs" / "results" / "robustness" / "robustness.md").read_text(encoding="utf-8")
-#: the ablation's variants whose loops are round-off sensitive (their case cells are ensembles)
-CHAOTIC = ("imsmc-fixed-g", "imsmc-warm")
 
 
 def _table_rows(text: str, first: str) -> list[str]:
@@ -68,7 +66,7 @@ def test_settling_warm_ensembles_keep_their_qualitative_outcome(solver: str) -> 
 def test_ablation_case_columns_of_the_deterministic_variants() -> None:
     """The two Example 1 cases of every variant but the chaotic ones: settling, IAE, steady
     TV(u), recovery, max |G|, max |L|, byte for byte (the sweep columns are left out)."""
-    variants = [v for v in VARIANTS if v.name not in CHAOTIC]
+    variants = [v for v in VARIANTS if not v.chaotic]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         rows, _, _ = run_ablation(None, variants)

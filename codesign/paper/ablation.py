@@ -18,6 +18,7 @@ and writes them.
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -63,6 +64,7 @@ class Variant:
     surface: str  # "G_lmi", "0" or "co-designed"
     mapping: bool  # input-mapping term U(k−1)L and δx = x − X(k−1)L
     note: str = ""
+    chaotic: bool = False  # an ill-posed loop that amplifies round-off: its cases run as ensembles
 
 
 _RULE = {"robust.mu0_rule": "deadbeat-clipped"}
@@ -88,6 +90,7 @@ VARIANTS: tuple[Variant, ...] = (
         "G_lmi",
         True,
         "IMSMC without the co-designed surface (G(k+1) ≡ G_lmi)",
+        chaotic=True,
     ),
     Variant(
         "imsmc-no-mapping",
@@ -108,7 +111,8 @@ VARIANTS: tuple[Variant, ...] = (
         "IMSMC with L ≡ 0, warm start (G stays at G0 = G_lmi)",
     ),
     Variant("imsmc", "imsmc", {}, "rule", "co-designed", True, "the paper's IMSMC, zero start (its remark)"),
-    Variant("imsmc-warm", "imsmc", {"imsmc.init": "warm"}, "rule", "co-designed", True, "IMSMC, warm start"),
+    Variant("imsmc-warm", "imsmc", {"imsmc.init": "warm"}, "rule", "co-designed", True, "IMSMC, warm start",
+            chaotic=True),
 )
 
 
@@ -199,6 +203,7 @@ def case_metrics(run: ControllerRun) -> dict[str, Any]:
         "chattering": m["chattering"],
         "steady_chattering": steady_chattering(run.trajectory.u),
         "recovery_steps": dist.get("recovery_steps"),
+        "stop_step": m["stop_step"],
         "peak": dist.get("peak"),
         "max_abs_G": max_G,
         "max_abs_L": max_L,
@@ -209,6 +214,50 @@ def case_metrics(run: ControllerRun) -> dict[str, Any]:
 def _study(case: str, v: Variant, steps: int | None = None) -> Study:
     extra = [] if steps is None else [f"steps={steps}"]
     return load_study(case, [*variant_overrides(v), *extra], warn=False)
+
+
+#: what a chaotic variant's case ensemble summarises (codesign.ensemble.collapse_members)
+ENSEMBLE_KEYS = ("settling_step", "stop_step", "iae", "steady_chattering", "recovery_steps", "max_abs_G",
+                 "max_abs_L")
+
+
+def case_ensembles(
+    variants: Sequence[Variant], n: int, jitter: float, progress: Callable[[str], None] | None = None
+) -> tuple[dict[tuple[str, str], dict[str, Any]], list[dict[str, Any]]]:
+    """The chaotic variants' cases from ``n`` jittered x(0) (:mod:`codesign.ensemble`).
+
+    Parameters
+    ----------
+    variants : sequence of Variant
+        The laws (only those with ``chaotic`` run).
+    n : int
+        Members per case (member 0: the unjittered run).
+    jitter : float
+        Relative jitter on x(0).
+    progress : callable, optional
+        Receives one line per variant and case.
+
+    Returns
+    -------
+    (dict, list of dict)
+        ``{(case, variant): ensemble summary}`` and one row per member.
+    """
+    from codesign.ensemble import collapse_members, jitter_x0
+
+    members: list[dict[str, Any]] = []
+    for v in (v for v in variants if v.chaotic):
+        for case in CASES:
+            if progress:
+                progress(f"[{case}] {v.name} × {n} members")
+            study = _study(case, v)
+            for m in range(n):
+                member = dataclasses.replace(study, x0=jitter_x0(study.x0, jitter, study.seed, m))
+                with warnings.catch_warnings(), np.errstate(all="ignore"):
+                    warnings.simplefilter("ignore")
+                    cm = case_metrics(run_controller(member, v.controller))
+                members.append({"case": case, "variant": v.name, "member": m, "run_status": cm["status"], **cm})
+    cells = collapse_members(members, ("case", "variant"), ENSEMBLE_KEYS)
+    return {(c["case"], c["variant"]): c["ensemble"] for c in cells if "ensemble" in c}, members
 
 
 def run_cases(
@@ -370,8 +419,12 @@ def run_ablation(
     variants: Sequence[Variant] = VARIANTS,
     jobs: int | None = None,
     progress: Callable[[str], None] | None = None,
+    ensemble: int = 1,
+    jitter: float = 1e-12,
 ) -> tuple[list[dict[str, Any]], dict[str, dict[str, ControllerRun]], list[dict[str, Any]]]:
-    """``(table rows, case runs, sweep rows)``; ``grid=None`` skips the sweep.
+    """``(table rows, case runs, sweep rows)``; ``grid=None`` skips the sweep. With
+    ``ensemble > 1`` a chaotic variant's row gets ``case1_ensemble``, ``case2_ensemble``
+    (:func:`case_ensembles`) and ``ensemble_members`` (its member rows).
 
     Parameters
     ----------
@@ -383,6 +436,10 @@ def run_ablation(
         Worker processes for the sweep.
     progress : callable, optional
         Receives progress lines.
+    ensemble : int
+        Members per case of each chaotic variant (1: one run, as the others).
+    jitter : float
+        Their relative jitter on x(0).
 
     Returns
     -------
@@ -390,6 +447,7 @@ def run_ablation(
         Table rows, case runs, sweep rows.
     """
     runs = run_cases(variants, progress=progress)
+    ens, members = case_ensembles(variants, ensemble, jitter, progress) if ensemble > 1 else ({}, [])
     sweep: list[dict[str, Any]] = []
     if grid is not None:
         if progress:
@@ -408,5 +466,9 @@ def run_ablation(
             cm = case_metrics(runs[case][v.name])
             row.update({f"case{i}_{k}": cm[k] for k in (*CASE_FIELDS, "max_abs_G", "max_abs_L")})
         row.update(_sweep_summary(sweep, v.name) if sweep else dict.fromkeys(ROW_FIELDS[-5:]))
+        for i, case in enumerate(CASES, start=1):
+            if (case, v.name) in ens:
+                row[f"case{i}_ensemble"] = ens[(case, v.name)]
+                row["ensemble_members"] = [r for r in members if r["variant"] == v.name]
         rows.append(row)
     return rows, runs, sweep

@@ -81,30 +81,58 @@ def ablation_md(rows: Sequence[Mapping[str, Any]], grid: SweepGrid | None) -> st
         "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
-
-        def st(i: int, r: Mapping[str, Any] = r) -> str:
-            s = r[f"case{i}_settling_step"]
-            return ("never" if s is None else str(s)) + ("" if r[f"case{i}_status"] == "ok" else " (diverged)")
-
-        rec = [md_cell(r[f"case{i}_recovery_steps"]) for i in (1, 2)]
-        gmax = max(r["case1_max_abs_G"], r["case2_max_abs_G"])
-        lmax = max(r["case1_max_abs_L"], r["case2_max_abs_L"])
+        st, iae, tv, rec = _case_cells(r)
+        gmax, lmax = (_extent(r, key) for key in ("max_abs_G", "max_abs_L"))
         out.append(
-            f"| {r['variant']} | {r['mu0']} | {r['surface']} | {r['mapping']} | {st(1)} "
-            f"| {md_cell(r['case1_iae'], '{:.1f}')} "
-            f"| {md_cell(r['case1_steady_chattering'], '{:.3g}')} | {rec[0]} | {st(2)} "
-            f"| {md_cell(r['case2_iae'], '{:.1f}')} "
-            f"| {rec[1]} | {gmax:.3g} | {lmax:.3g} | {md_cell(r['sweep_success'], '{:.0%}')} "
+            f"| {r['variant']} | {r['mu0']} | {r['surface']} | {r['mapping']} | {st[0]} | {iae[0]} | {tv} "
+            f"| {rec[0]} | {st[1]} | {iae[1]} "
+            f"| {rec[1]} | {gmax} | {lmax} | {md_cell(r['sweep_success'], '{:.0%}')} "
             f"| {md_cell(r['sweep_success_unit'], '{:.0%}')} | {md_cell(r['sweep_settling_median'], '{:g}')} |"
         )
+    n = max((r["case1_ensemble"]["members"] for r in rows if "case1_ensemble" in r), default=0)
     notes = [
         "",
+        *([f"Rows with ranges are ill-posed loops that amplify round-off: each case ran {n} times from x(0) "
+           "jittered by 1e-12 relative (codesign.ensemble), and the cells give counts and median [min–max] "
+           "over the members; the outcome of such a loop is a distribution, not a number.", ""] if n else []),
         f"Settling: first k after which ‖x‖ ≤ 0.05 until the disturbance (k = 50); recovery: steps after "
         f"the window ends (k = 95) until ‖x‖ ≤ 0.05 for good; steady TV(u): Σ|u(k) − u(k−1)| over the last "
         f"{STEADY_STEPS} steps; max abs G / L over both cases, the surfaces and mapping coefficients the law "
         f"used. Success: status ok and settled before the disturbance ({sweep_head}).",
     ]
     return "\n".join(out + notes) + "\n"
+
+
+def _case_cells(r: Mapping[str, Any]) -> tuple[list[str], list[str], str, list[str]]:
+    """Settling, IAE, steady TV(u) (case 1) and recovery cells, from one run or an ensemble."""
+    from codesign.ensemble import describe
+
+    st, iae, rec = [], [], []
+    tv = md_cell(r["case1_steady_chattering"], "{:.3g}")
+    for i in (1, 2):
+        e = r.get(f"case{i}_ensemble")
+        if e is not None:
+            st.append(f"{describe(e, 'settling')}; {describe(e)}")
+            iae.append(describe(e, "iae"))
+            rec.append(describe(e, "recovery_steps"))
+            tv = describe(r["case1_ensemble"], "steady_chattering")
+            continue
+        s = r[f"case{i}_settling_step"]
+        st.append(("never" if s is None else str(s)) + ("" if r[f"case{i}_status"] == "ok" else " (diverged)"))
+        iae.append(md_cell(r[f"case{i}_iae"], "{:.1f}"))
+        rec.append(md_cell(r[f"case{i}_recovery_steps"]))
+    return st, iae, tv, rec
+
+
+def _extent(r: Mapping[str, Any], key: str) -> str:
+    """Max |G| or max |L| over both cases (an ensemble: median [min–max] over its members)."""
+    from codesign.ensemble import describe, summarize
+
+    members = r.get("ensemble_members")
+    if members:
+        flat = [{**m, "controller": "all", "status": m["run_status"]} for m in members]
+        return describe({**summarize(flat, (key,))["all"]}, key)
+    return f"{max(r['case1_' + key], r['case2_' + key]):.3g}"
 
 
 def _present(runs: Mapping[str, Mapping[str, ControllerRun]]) -> list[Variant]:
@@ -217,6 +245,13 @@ def write_ablation(
 
     with atomic_dir(out, force=force) as tmp:
         (tmp / "ablation.csv").write_text(ablation_csv(rows), encoding="utf-8", newline="\n")
+        members = [m for r in rows for m in r.get("ensemble_members", [])]
+        if members:
+            from codesign.tables import csv_text
+
+            cols = ("case", "variant", "member", "status", "settling_step", "stop_step", "iae", "recovery_steps",
+                    "max_abs_G", "max_abs_L")
+            (tmp / "ablation_ensemble.csv").write_text(csv_text(members, cols), encoding="utf-8", newline="\n")
         if sweep:
             (tmp / "ablation_sweep.csv").write_text(sweep_csv(sweep), encoding="utf-8", newline="\n")
         (tmp / "ablation.md").write_text("# Ablation of IMSMC\n\n" + ablation_md(rows, grid), encoding="utf-8")
