@@ -34,7 +34,7 @@ from codesign.study import Study
 
 __all__ = [
     "DEFAULT_JITTER", "MEMBER_COLUMNS", "check_ensemble", "jitter_x0", "member_row", "run_ensemble", "summarize",
-    "describe", "ensemble_csv", "write_ensemble", "collapse_members",
+    "describe", "ensemble_csv", "write_ensemble", "collapse_members", "law_extent",
 ]
 
 #: relative jitter on x(0): a few hundred ulps, the size of cross-machine round-off
@@ -99,6 +99,30 @@ def jitter_x0(x0: np.ndarray, eps: float, seed: int, member: int) -> np.ndarray:
     return x0 + eps * max(float(np.abs(x0).max(initial=0.0)), 1.0) * z
 
 
+def law_extent(run: ControllerRun) -> tuple[float, float]:
+    """``(max |G|, max |L|)`` over the surfaces and mapping coefficients the law used.
+
+    Parameters
+    ----------
+    run : ControllerRun
+        One run.
+
+    Returns
+    -------
+    (float, float)
+        Max |G| and max |L|.
+    """
+    extra = run.trajectory.extra
+    g_cols = sorted(c for c in extra if c[0] == "G" and c[1:].isdigit())
+    l_cols = sorted(c for c in extra if c[0] == "L" and c[1:].isdigit())
+    if g_cols:
+        G = np.column_stack([np.asarray(extra[c], dtype=float) for c in g_cols])
+        L = np.column_stack([np.asarray(extra[c], dtype=float) for c in l_cols])
+        return float(np.nanmax(np.abs(G))), float(np.nanmax(np.abs(L)))
+    G = np.asarray(run.params.get("G", 0.0), dtype=float)  # a fixed surface (robust, adaptive)
+    return float(np.abs(G).max()), 0.0
+
+
 def member_row(controller: str, member: int, run: ControllerRun) -> dict[str, Any]:
     """One member's row (:data:`MEMBER_COLUMNS`).
 
@@ -117,8 +141,6 @@ def member_row(controller: str, member: int, run: ControllerRun) -> dict[str, An
         Status, settling step (``None``: never), divergence step (``None``: did not diverge),
         max |G(k+1)| and max |L| the law used.
     """
-    from codesign.paper.ablation import law_extent
-
     m = run.metrics
     max_G, max_L = law_extent(run)
     return {

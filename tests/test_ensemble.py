@@ -11,7 +11,13 @@ import pytest
 
 from codesign.cli import main as cli_main
 from codesign.ensemble import (
-    DEFAULT_JITTER, check_ensemble, collapse_members, describe, jitter_x0, run_ensemble, summarize,
+    DEFAULT_JITTER,
+    check_ensemble,
+    collapse_members,
+    describe,
+    jitter_x0,
+    run_ensemble,
+    summarize,
 )
 from codesign.errors import ConfigError
 from codesign.study import load_study

@@ -27,11 +27,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    from codesign.ensemble import DEFAULT_JITTER, check_ensemble
     from codesign.errors import ConfigError
     from codesign.paper.ablation import FULL_GRID, QUICK_GRID, run_ablation
     from codesign.paper.ablation_report import ablation_md, write_ablation
-
-    from codesign.ensemble import DEFAULT_JITTER, check_ensemble
 
     if args.jobs is not None and args.jobs < 1:
         raise ConfigError("--jobs", f"expected an integer >= 1, got {args.jobs}")

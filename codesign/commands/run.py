@@ -25,9 +25,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    from codesign.ensemble import DEFAULT_JITTER, check_ensemble, run_ensemble, write_ensemble
     from codesign.figures import plot_panels
     from codesign.results import atomic_dir, check_out, run_bytes, write_run
-    from codesign.ensemble import DEFAULT_JITTER, check_ensemble, run_ensemble, write_ensemble
     from codesign.runner import run_study
 
     ens = None

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from codesign.ensemble import law_extent  # re-exported: the ablation table's max |G|, max |L|
 from codesign.runner import ControllerRun, run_controller
 from codesign.study import Study, load_study
 
@@ -154,30 +155,6 @@ def steady_chattering(u: np.ndarray, steps: int = STEADY_STEPS) -> float:
     """
     tail = u[-(steps + 1) :]
     return float(np.abs(np.diff(tail, axis=0)).sum())
-
-
-def law_extent(run: ControllerRun) -> tuple[float, float]:
-    """``(max |G|, max |L|)`` over the surfaces and mapping coefficients the law used.
-
-    Parameters
-    ----------
-    run : ControllerRun
-        One run.
-
-    Returns
-    -------
-    (float, float)
-        Max |G| and max |L|.
-    """
-    extra = run.trajectory.extra
-    g_cols = sorted(c for c in extra if c[0] == "G" and c[1:].isdigit())
-    l_cols = sorted(c for c in extra if c[0] == "L" and c[1:].isdigit())
-    if g_cols:
-        G = np.column_stack([np.asarray(extra[c], dtype=float) for c in g_cols])
-        L = np.column_stack([np.asarray(extra[c], dtype=float) for c in l_cols])
-        return float(np.nanmax(np.abs(G))), float(np.nanmax(np.abs(L)))
-    G = np.asarray(run.params.get("G", 0.0), dtype=float)  # a fixed surface (robust, adaptive)
-    return float(np.abs(G).max()), 0.0
 
 
 def case_metrics(run: ControllerRun) -> dict[str, Any]:

@@ -169,11 +169,10 @@ def run_cell(cell: Mapping[str, Any]) -> dict[str, Any]:
     dict
         The row: the cell's axes and the run's numbers.
     """
+    from codesign.ensemble import jitter_x0
     from codesign.paper.ablation import law_extent
     from codesign.runner import run_controller
     from codesign.study import load_study
-
-    from codesign.ensemble import jitter_x0
 
     row: dict[str, Any] = {k: cell[k] for k in AXES}
     row["member"] = member = cell.get("member", 0)

@@ -15,8 +15,8 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-from codesign.errors import SolverError
 from codesign.ensemble import DEFAULT_JITTER, collapse_members, describe
+from codesign.errors import SolverError
 from codesign.paper.compare import AXES, ENSEMBLE_KEYS, grid_cells, grid_rows
 from codesign.tables import md_cell
 
