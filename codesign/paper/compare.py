@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from codesign.ensemble import DEFAULT_JITTER, check_ensemble, collapse_members, describe, jitter_x0
 from codesign.errors import ConfigError, SolverError
 from codesign.study import parse_override
 from codesign.tables import csv_text, md_cell
@@ -89,8 +90,6 @@ def _axes(table: Mapping[str, Any]) -> dict[str, Any]:
     if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
         raise ConfigError("compare.workers", f"expected an integer >= 1, got {workers!r}")
     out["workers"] = workers
-    from codesign.ensemble import DEFAULT_JITTER, check_ensemble
-
     out["ensemble"], out["jitter"] = check_ensemble(table.get("ensemble", 1), table.get("jitter", DEFAULT_JITTER),
                                                     "compare.ensemble")
     fp = table.get("formulation_params", {})
@@ -169,7 +168,6 @@ def run_cell(cell: Mapping[str, Any]) -> dict[str, Any]:
     dict
         The row: the cell's axes and the run's numbers.
     """
-    from codesign.ensemble import jitter_x0
     from codesign.paper.ablation import law_extent
     from codesign.runner import run_controller
     from codesign.study import load_study
@@ -343,7 +341,17 @@ def markdown(rows: Sequence[Mapping[str, Any]], refused: Sequence[Mapping[str, A
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
     for r in rows:
         cells = [md_cell(r.get(k), "{:.2g}" if k == "median_solve_us" else "{:.3g}", "never") for k in keys]
+        if "ensemble" in r:  # an ill-posed cell: the distribution where it has one, member 0 elsewhere
+            e = r["ensemble"]
+            for k, what in (("settling_step", "settling"), ("max_G_norm", "max_G_norm"),
+                            ("fallback_steps", "fallback_steps"), ("status", "outcome")):
+                cells[keys.index(k)] = describe(e, what)
         lines.append("| " + " | ".join(c.replace("|", "/") for c in cells) + " |")
+    n = max((r["ensemble"]["members"] for r in rows if "ensemble" in r), default=0)
+    if n:
+        lines.append(f"\nWarm-started cells ran {n} times from x(0) jittered by 1e-12 relative (codesign.ensemble): "
+                     "settling, max norm G, failures and status give counts and median [min–max] over the members; "
+                     "IAE, chattering, max abs u, ill-posed and solve time are member 0's (the unjittered run).")
     for r in refused:
         lines.append(f"\nRefused: {r['case']} {r['formulation']} × {r['solver']}: {r['refused']}")
     return "\n".join(lines) + "\n"
@@ -351,8 +359,6 @@ def markdown(rows: Sequence[Mapping[str, Any]], refused: Sequence[Mapping[str, A
 
 def _cell(r: Mapping[str, Any]) -> str:
     if "ensemble" in r:
-        from codesign.ensemble import describe
-
         e = r["ensemble"]
         return f"{describe(e)}; settled {describe(e, 'settling')}; ‖G‖≤{describe(e, 'max_G_norm')}"
     if r["status"] != "ok":
@@ -470,8 +476,6 @@ def run_compare(data: Mapping[str, Any], overrides: Sequence[str], out: Path | N
             node[path[-1]] = value
         else:
             case_sets.append(text)
-    from codesign.ensemble import collapse_members
-
     members, refused = compare_rows(data["compare"], case_sets, progress)
     rows = collapse_members(members, AXES, ENSEMBLE_KEYS)
     name = check_name(data.get("name", "compare"))
