@@ -135,3 +135,21 @@ def test_readme_opening_paragraph() -> None:
     assert lm1[5].startswith("diverged 7/10") and "LM in case 1\ndiverges in 7 of 10" in para
     sqp1 = next(c for c in warm if c[0] == "example1-case1" and c[2] == "sqpmethod")
     assert sqp1[4] == "10/10: 10" and "SQP in case 1 settles at k = 10 in all 10" in para
+
+
+def test_ablation_ensembles_keep_their_qualitative_outcome() -> None:
+    """The ill-posed variants' case cells (3 members here, 10 committed): where every committed
+    member diverged, every fresh member diverges."""
+    from codesign.paper.ablation import CASES, case_ensembles
+
+    chaotic = [v for v in VARIANTS if v.chaotic]
+    ens, _ = case_ensembles(chaotic, 3, 1e-12)
+    committed = {_cells(ln)[0]: _cells(ln) for ln in _table_rows(ABLATION, "| ")[1:]}
+    checked = 0
+    for v in chaotic:
+        for case, col in zip(CASES, (4, 8), strict=True):
+            m = re.search(r"diverged (\d+)/(\d+)", committed[v.name][col])
+            if m and m.group(1) == m.group(2):
+                assert ens[(case, v.name)]["diverged"] == 3, (v.name, case)
+                checked += 1
+    assert checked == 3  # imsmc-warm in both cases, imsmc-fixed-g in case 2
