@@ -102,7 +102,9 @@ def test_robustness_map_at_the_example_deltas() -> None:
 
 
 def test_readme_tables_are_the_generated_files() -> None:
-    assert SETTLING in README
+    assert SETTLING in README and SETTLING in (ROOT / "docs" / "imsmc.md").read_text(encoding="utf-8")
+    summary = (ROOT / "docs" / "results" / "formulations-compare" / "compare-summary.md").read_text(encoding="utf-8")
+    assert summary[summary.index("**init = warm**"):].strip() in README
     for line in _table_rows(ABLATION, "| "):
         assert line in README, line
 
