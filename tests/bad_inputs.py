@@ -287,7 +287,7 @@ CATALOGUE: tuple[BadInput, ...] = (
          "raise with --limit ensemble=N), got 5,000", category=LIMITS),
     _run("example1-case1", "--ensemble", "3", "--jitter", "nan",
          message="--jitter: expected a finite number >= 0, got nan", category=RANGES),
-    _run("example1-case1", "--jitter", "-1e-9", message="--jitter: expected a finite number >= 0, got -1e-09",
+    _run("example1-case1", "--jitter=-1e-9", message="--jitter: expected a finite number >= 0, got -1e-09",
          category=RANGES),
     _run("example1-case1", "--limit", "bogus=1",
          message="--limit: expected NAME=VALUE with NAME one of steps, states, imsmc.N, runs, phi0, samples, "
