@@ -117,7 +117,7 @@ def test_readme_opening_paragraph() -> None:
     from codesign.study import load_study
     from codesign.surface import resolve_surface
 
-    para = README[README.index("**What we found"):README.index("## Quick start")]
+    para = " ".join(README[README.index("**What we found"):README.index("## Quick start")].split())
     G = resolve_surface(load_study("example1-case1", warn=False).plant.nominal(), "lmi", "G")
     assert "`G = [0.0728 0.4562]`" in para and " ".join(f"{g:.4f}" for g in np.ravel(G)) == "0.0728 0.4562"
     assert "about 3× faster" in para and "(to 1e-11 relative)" in para
@@ -134,7 +134,7 @@ def test_readme_opening_paragraph() -> None:
     every = sum(re.fullmatch(r"diverged (\d+)/\1 .*", c[5]) is not None for c in warm)
     assert f"{every} of the {len(warm)} solver × case combinations diverge in every member" in para
     lm1 = next(c for c in warm if c[0] == "example1-case1" and c[2] == "lm")
-    assert lm1[5].startswith("diverged 7/10") and "LM in case 1\ndiverges in 7 of 10" in para
+    assert lm1[5].startswith("diverged 7/10") and "LM in case 1 diverges in 7 of 10" in para
     sqp1 = next(c for c in warm if c[0] == "example1-case1" and c[2] == "sqpmethod")
     assert sqp1[4] == "10/10: 10" and "SQP in case 1 settles at k = 10 in all 10" in para
 
