@@ -37,6 +37,7 @@ _API: dict[str, str] = {
     "compare_controllers": "codesign.runner",
     "Comparison": "codesign.runner",
     "ControllerRun": "codesign.runner",
+    "run_ensemble": "codesign.ensemble",
     "register_formulation": "codesign.formulation",
     "ProblemSpec": "codesign.problem",
     "SymbolicContext": "codesign.problem",
