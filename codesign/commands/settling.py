@@ -14,7 +14,7 @@ HELP = "tabulate the steps IMSMC needs to settle (per solver and init policy) be
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from codesign.paper.settling import DEFAULT_INITS, DEFAULT_SOLVERS, DEFAULT_STUDIES
+    from codesign.paper.settling import DEFAULT_ENSEMBLE, DEFAULT_INITS, DEFAULT_SOLVERS, DEFAULT_STUDIES
 
     p.add_argument("--studies", default=",".join(DEFAULT_STUDIES), help="comma-separated studies")
     p.add_argument("--solvers", default=",".join(DEFAULT_SOLVERS), help="comma-separated solvers")
@@ -22,9 +22,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="study override applied to every run (repeatable), e.g. imsmc.formulation=...")
     p.add_argument("--out", type=Path, help="also write the table to this Markdown file")
-    p.add_argument("--ensemble", type=int, default=1, metavar="N",
-                   help="run each warm-started row N times from jittered x(0) and report the distribution "
-                   "(docs/results/settling.md uses 10)")
+    p.add_argument("--ensemble", type=int, default=DEFAULT_ENSEMBLE, metavar="N",
+                   help=f"run each warm-started row N times from jittered x(0) and report the distribution "
+                   f"(default {DEFAULT_ENSEMBLE}; 1: one run)")
     p.add_argument("--jitter", type=float, default=None, metavar="EPS",
                    help="relative jitter on x(0) for --ensemble (default 1e-12, seeded by the study's seed)")
 

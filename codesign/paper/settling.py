@@ -26,7 +26,7 @@ __all__ = ["DEFAULT_STUDIES", "DEFAULT_SOLVERS", "DEFAULT_INITS", "DEFAULT_ENSEM
 DEFAULT_STUDIES = ("example1-case1", "example1-case2")
 DEFAULT_SOLVERS = ("gauss-newton", "lm", "ipopt", "sqpmethod")
 DEFAULT_INITS = ("zero", "warm")
-#: members per warm row of the documented table (docs/results/settling.md): ~1 s per member
+#: members per warm row of ``codesign settling`` and docs/results/settling.md: ~0.5 s per member
 DEFAULT_ENSEMBLE = 10
 
 HEAD = ("study", "law", "solver", "init", "settling step", "status", "fallback steps", "max abs G used",
