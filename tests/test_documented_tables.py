@@ -1,10 +1,12 @@
 """The documented tables, regenerated and diffed with what is committed (issue 18.3).
 
-Deterministic tables (zero-start IMSMC, the robust law, the ablation's case columns of every
-variant whose loop is contractive, the robustness map at Δ = 0.8 and Δ = 2) are compared line
-by line, byte for byte: the same code gives the same text on any machine (floats rounded to
-the tables' digits). The robustness map and the ablation's sweep columns are a documented
-subset (2 of 61 Δ values; no sweep columns): the whole of them takes minutes. Ensembles of
+Deterministic tables (the settling table's zero-start and robust rows, the ablation's case
+columns of every variant whose loop is contractive, the robustness map at Δ = 0.8 and Δ = 2,
+three formulations' zero-start rows of the formulations comparison) are compared line by line,
+byte for byte: the same code gives the same text on any machine (floats rounded to the tables'
+digits). The robustness map, the comparison and the ablation's sweep columns are a documented
+subset (2 of 61 Δ values; 3 of 10 formulations; no sweep columns): the whole of them takes
+minutes. Ensembles of
 ill-posed loops are compared by their qualitative outcome only ("every member diverges",
 "every member ok"), on fewer members than the committed table. The README's copies of the
 tables are the docs/results files' text, and the numbers of its opening paragraph are
@@ -155,3 +157,18 @@ def test_ablation_ensembles_keep_their_qualitative_outcome() -> None:
                 assert ens[(case, v.name)]["diverged"] == 3, (v.name, case)
                 checked += 1
     assert checked == 3  # imsmc-warm in both cases, imsmc-fixed-g in case 2
+
+
+@pytest.mark.parametrize("formulation", ["paper", "regularized", "bounded-g"])
+def test_formulations_compare_zero_start_rows_are_the_committed_bytes(formulation: str) -> None:
+    """A documented subset of docs/results/formulations-compare/compare.csv: three formulations'
+    zero-start rows (4 solvers × 2 cases), byte for byte (10 significant digits)."""
+    from codesign.paper.compare import COLUMNS, grid_cells, grid_rows
+    from codesign.tables import csv_text
+
+    rows, refused = grid_rows(grid_cells(DEFAULT_STUDIES, [formulation], DEFAULT_SOLVERS, ["zero"]))
+    assert not refused
+    fresh = csv_text(rows, COLUMNS).splitlines()[1:]
+    committed = (ROOT / "docs" / "results" / "formulations-compare" / "compare.csv").read_text().splitlines()
+    mine = [ln for ln in committed if f",{formulation}," in ln and ",zero," in ln]
+    assert len(fresh) == 8 and fresh == mine
