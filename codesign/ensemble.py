@@ -9,8 +9,9 @@ each controller ``n`` times from
 
 member 0 unjittered (``z_0 = 0``: the study's own run), ``z_m`` drawn from
 ``numpy.random.default_rng([seed, m])`` (PCG64, the same numbers on every machine). With
-the default ``eps`` = 1e-12 the jitter is a few hundred ulps of x(0): the size of the
-machine-to-machine differences it stands in for. A deterministic (well-posed) loop gives
+the default ``eps`` = 1e-12 the jitter is ten times the ~1e-13 relative round-off that BLAS,
+LAPACK and solver differences reach after a few hundred closed-loop steps (:mod:`codesign.tables`),
+and far below any physical meaning: it stands in for the machine-to-machine differences. A deterministic (well-posed) loop gives
 ``n`` equal rows; a chaotic one gives the spread a reader should expect on another machine.
 
 One row per member (:data:`MEMBER_COLUMNS`) and a summary per controller (:func:`summarize`:
@@ -37,7 +38,7 @@ __all__ = [
     "describe", "ensemble_csv", "write_ensemble", "collapse_members", "law_extent",
 ]
 
-#: relative jitter on x(0): a few hundred ulps, the size of cross-machine round-off
+#: relative jitter on x(0): the order of cross-machine round-off after a few hundred steps
 DEFAULT_JITTER = 1e-12
 MEMBER_COLUMNS = ("controller", "member", "status", "settling_step", "stop_step", "max_abs_G", "max_abs_L")
 _STATS = ("settling_step", "stop_step", "max_abs_G", "max_abs_L")
@@ -289,7 +290,8 @@ def describe(summary: Mapping[str, Any], what: str = "outcome") -> str:
         One controller's entry of :func:`summarize`.
     what : str
         ``"outcome"`` (status counts and divergence step), ``"settling"`` (settled count,
-        median [min–max] step), ``"max_abs_G"`` or ``"max_abs_L"`` (median [min–max]).
+        median [min–max] step), or any other summarised key, e.g. ``"max_abs_G"`` (median
+        [min–max], 3 significant digits).
 
     Returns
     -------
