@@ -11,8 +11,9 @@ member 0 unjittered (``z_0 = 0``: the study's own run), ``z_m`` drawn from
 ``numpy.random.default_rng([seed, m])`` (PCG64, the same numbers on every machine). With
 the default ``eps`` = 1e-12 the jitter is ten times the ~1e-13 relative round-off that BLAS,
 LAPACK and solver differences reach after a few hundred closed-loop steps (:mod:`codesign.tables`),
-and far below any physical meaning: it stands in for the machine-to-machine differences. A deterministic (well-posed) loop gives
-``n`` equal rows; a chaotic one gives the spread a reader should expect on another machine.
+and far below any physical meaning: it stands in for the machine-to-machine differences. A
+deterministic (well-posed) loop gives ``n`` equal rows; a chaotic one gives the spread a reader
+should expect on another machine.
 
 One row per member (:data:`MEMBER_COLUMNS`) and a summary per controller (:func:`summarize`:
 success fraction, diverged count, median/min/max of the settling step, the divergence step,
