@@ -22,6 +22,7 @@ the same metrics on the same cases and sweep, part of :data:`VARIANTS`.
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -29,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from codesign.ensemble import law_extent  # re-exported: the ablation table's max |G|, max |L|
 from codesign.runner import ControllerRun, run_controller
 from codesign.study import Study, load_study
 
@@ -69,6 +71,7 @@ class Variant:
     mapping: bool  # input-mapping term U(k−1)L and δx = x − X(k−1)L
     note: str = ""
     reference: bool = False  # not an SMC law (lqr, mpc): a reference row, no ingredient, no G or L
+    chaotic: bool = False  # an ill-posed loop that amplifies round-off: its cases run as ensembles
 
 
 _RULE = {"robust.mu0_rule": "deadbeat-clipped"}
@@ -94,6 +97,7 @@ VARIANTS: tuple[Variant, ...] = (
         "G_lmi",
         True,
         "IMSMC without the co-designed surface (G(k+1) ≡ G_lmi)",
+        chaotic=True,
     ),
     Variant(
         "imsmc-no-mapping",
@@ -114,7 +118,8 @@ VARIANTS: tuple[Variant, ...] = (
         "IMSMC with L ≡ 0, warm start (G stays at G0 = G_lmi)",
     ),
     Variant("imsmc", "imsmc", {}, "rule", "co-designed", True, "the paper's IMSMC, zero start (its remark)"),
-    Variant("imsmc-warm", "imsmc", {"imsmc.init": "warm"}, "rule", "co-designed", True, "IMSMC, warm start"),
+    Variant("imsmc-warm", "imsmc", {"imsmc.init": "warm"}, "rule", "co-designed", True, "IMSMC, warm start",
+            chaotic=True),
 )
 
 #: what a practitioner would use with the nominal model (docs/baselines.md), beside the variants
@@ -176,30 +181,6 @@ def steady_chattering(u: np.ndarray, steps: int = STEADY_STEPS) -> float:
     return float(np.abs(np.diff(tail, axis=0)).sum())
 
 
-def law_extent(run: ControllerRun) -> tuple[float, float]:
-    """``(max |G|, max |L|)`` over the surfaces and mapping coefficients the law used.
-
-    Parameters
-    ----------
-    run : ControllerRun
-        One run.
-
-    Returns
-    -------
-    (float, float)
-        Max |G| and max |L|.
-    """
-    extra = run.trajectory.extra
-    g_cols = sorted(c for c in extra if c[0] == "G" and c[1:].isdigit())
-    l_cols = sorted(c for c in extra if c[0] == "L" and c[1:].isdigit())
-    if g_cols:
-        G = np.column_stack([np.asarray(extra[c], dtype=float) for c in g_cols])
-        L = np.column_stack([np.asarray(extra[c], dtype=float) for c in l_cols])
-        return float(np.nanmax(np.abs(G))), float(np.nanmax(np.abs(L)))
-    G = np.asarray(run.params.get("G", 0.0), dtype=float)  # a fixed surface (robust, adaptive)
-    return float(np.abs(G).max()), 0.0
-
-
 def case_metrics(run: ControllerRun) -> dict[str, Any]:
     """The numbers the ablation table shows for one run of an Example 1 case.
 
@@ -223,6 +204,7 @@ def case_metrics(run: ControllerRun) -> dict[str, Any]:
         "chattering": m["chattering"],
         "steady_chattering": steady_chattering(run.trajectory.u),
         "recovery_steps": dist.get("recovery_steps"),
+        "stop_step": m["stop_step"],
         "peak": dist.get("peak"),
         "max_abs_G": max_G,
         "max_abs_L": max_L,
@@ -233,6 +215,50 @@ def case_metrics(run: ControllerRun) -> dict[str, Any]:
 def _study(case: str, v: Variant, steps: int | None = None) -> Study:
     extra = [] if steps is None else [f"steps={steps}"]
     return load_study(case, [*variant_overrides(v), *extra], warn=False)
+
+
+#: what a chaotic variant's case ensemble summarises (codesign.ensemble.collapse_members)
+ENSEMBLE_KEYS = ("settling_step", "stop_step", "iae", "steady_chattering", "recovery_steps", "max_abs_G",
+                 "max_abs_L")
+
+
+def case_ensembles(
+    variants: Sequence[Variant], n: int, jitter: float, progress: Callable[[str], None] | None = None
+) -> tuple[dict[tuple[str, str], dict[str, Any]], list[dict[str, Any]]]:
+    """The chaotic variants' cases from ``n`` jittered x(0) (:mod:`codesign.ensemble`).
+
+    Parameters
+    ----------
+    variants : sequence of Variant
+        The laws (only those with ``chaotic`` run).
+    n : int
+        Members per case (member 0: the unjittered run).
+    jitter : float
+        Relative jitter on x(0).
+    progress : callable, optional
+        Receives one line per variant and case.
+
+    Returns
+    -------
+    (dict, list of dict)
+        ``{(case, variant): ensemble summary}`` and one row per member.
+    """
+    from codesign.ensemble import collapse_members, jitter_x0
+
+    members: list[dict[str, Any]] = []
+    for v in (v for v in variants if v.chaotic):
+        for case in CASES:
+            if progress:
+                progress(f"[{case}] {v.name} × {n} members")
+            study = _study(case, v)
+            for m in range(n):
+                member = dataclasses.replace(study, x0=jitter_x0(study.x0, jitter, study.seed, m))
+                with warnings.catch_warnings(), np.errstate(all="ignore"):
+                    warnings.simplefilter("ignore")
+                    cm = case_metrics(run_controller(member, v.controller))
+                members.append({"case": case, "variant": v.name, "member": m, "run_status": cm["status"], **cm})
+    cells = collapse_members(members, ("case", "variant"), ENSEMBLE_KEYS)
+    return {(c["case"], c["variant"]): c["ensemble"] for c in cells if "ensemble" in c}, members
 
 
 def run_cases(
@@ -394,8 +420,12 @@ def run_ablation(
     variants: Sequence[Variant] = VARIANTS,
     jobs: int | None = None,
     progress: Callable[[str], None] | None = None,
+    ensemble: int = 1,
+    jitter: float = 1e-12,
 ) -> tuple[list[dict[str, Any]], dict[str, dict[str, ControllerRun]], list[dict[str, Any]]]:
-    """``(table rows, case runs, sweep rows)``; ``grid=None`` skips the sweep.
+    """``(table rows, case runs, sweep rows)``; ``grid=None`` skips the sweep. With
+    ``ensemble > 1`` a chaotic variant's row gets ``case1_ensemble``, ``case2_ensemble``
+    (:func:`case_ensembles`) and ``ensemble_members`` (its member rows).
 
     Parameters
     ----------
@@ -407,6 +437,10 @@ def run_ablation(
         Worker processes for the sweep.
     progress : callable, optional
         Receives progress lines.
+    ensemble : int
+        Members per case of each chaotic variant (1: one run, as the others).
+    jitter : float
+        Their relative jitter on x(0).
 
     Returns
     -------
@@ -414,6 +448,7 @@ def run_ablation(
         Table rows, case runs, sweep rows.
     """
     runs = run_cases(variants, progress=progress)
+    ens, members = case_ensembles(variants, ensemble, jitter, progress) if ensemble > 1 else ({}, [])
     sweep: list[dict[str, Any]] = []
     if grid is not None:
         if progress:
@@ -434,5 +469,9 @@ def run_ablation(
                 cm |= {"max_abs_G": None, "max_abs_L": None}
             row.update({f"case{i}_{k}": cm[k] for k in (*CASE_FIELDS, "max_abs_G", "max_abs_L")})
         row.update(_sweep_summary(sweep, v.name) if sweep else dict.fromkeys(ROW_FIELDS[-5:]))
+        for i, case in enumerate(CASES, start=1):
+            if (case, v.name) in ens:
+                row[f"case{i}_ensemble"] = ens[(case, v.name)]
+                row["ensemble_members"] = [r for r in members if r["variant"] == v.name]
         rows.append(row)
     return rows, runs, sweep
