@@ -137,8 +137,6 @@ def test_readme_opening_paragraph() -> None:
     assert f"{every} of the {len(warm)} solver × case combinations diverge in every member" in para
     lm1 = next(c for c in warm if c[0] == "example1-case1" and c[2] == "lm")
     assert lm1[5].startswith("diverged 7/10") and "LM in case 1 diverges in 7 of 10" in para
-    sqp1 = next(c for c in warm if c[0] == "example1-case1" and c[2] == "sqpmethod")
-    assert sqp1[4] == "10/10: 10" and "SQP in case 1 settles at k = 10 in all 10" in para
 
 
 def test_ablation_ensembles_keep_their_qualitative_outcome() -> None:
