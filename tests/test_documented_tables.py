@@ -109,6 +109,9 @@ def test_readme_tables_are_the_generated_files() -> None:
     assert summary[summary.index("**init = warm**"):].strip() in README
     for line in _table_rows(ABLATION, "| "):
         assert line in README, line
+    summary_md = (ROOT / "paper_figures" / "output" / "summary.md").read_text(encoding="utf-8")
+    for line in _table_rows(summary_md, "| "):  # the paper's metrics table (codesign reproduce)
+        assert line in README, line
 
 
 def test_readme_opening_paragraph() -> None:
