@@ -153,7 +153,7 @@ def bench_step(study: Any, repeat: int, iters: int) -> list[Timing]:
         out.append(t)
     law = _compiled_law(study, iters)
     fn = FastFunction(compile_function(law.solves["full"].function))
-    v, _, ok = fn(v0, p)
+    v, _, ok, *_ = fn(v0, p)
     t = Timing("step", "compiled", iterations=iters, status="ok" if ok[0] else "nonfinite",
                note=f"fixed {iters} Gauss-Newton iterations, C" if _has_cc() else "CasADi VM")
     if ok[0]:
@@ -278,7 +278,7 @@ def bench_scaling(quick: bool, repeat: int) -> list[Timing]:
         out.append(t)
         fixed = UnrolledSolve(sub, "gauss-newton", solver.options, max(1, res.iters))
         fn = FastFunction(compile_function(fixed.function))
-        _, _, ok = fn(np.zeros(sub.nv), p)
+        _, _, ok, *_ = fn(np.zeros(sub.nv), p)
         t = Timing("scaling", f"compiled {label}", iterations=max(1, res.iters),
                    status="ok" if ok[0] else "nonfinite")
         if ok[0]:

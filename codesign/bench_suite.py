@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 __all__ = ["SuitePoint", "SUITE_SOLVERS", "closed_loop_points", "random_points", "run_suite",
-           "suite_table"]
+           "suite_table", "suite_arguments"]
 
 SUITE_SOLVERS = ("ipopt", "sqpmethod", "gauss-newton", "lm", "compiled")
 SUBPROBLEMS = ("full", "LG", "L")
@@ -238,3 +238,59 @@ def suite_table(rows: list[dict[str, Any]]) -> str:
             f"{(max(oks) if oks else math.nan):.1e} |"
         )
     return "\n".join(lines)
+
+
+def _names(text: str) -> list[str]:
+    return [t.strip() for t in text.split(",") if t.strip()]
+
+
+def suite_arguments(study: str, formulation: str, init: str, solvers: str, samples: int,
+                    iters: int = COMPILED_ITERS) -> dict[str, Any]:
+    """Check ``codesign bench``'s suite options (comma-separated names) before any work.
+
+    Parameters
+    ----------
+    study, formulation, init, solvers
+        Comma-separated built-in studies, registered formulations, starts (``zero``,
+        ``warm``) and solvers (registered ones and ``compiled``).
+    samples
+        Closed-loop samples per cell, 1…100.
+    iters
+        Fixed iterations of the compiled path, ≥ 1.
+
+    Returns
+    -------
+    dict
+        The keyword arguments of :func:`run_suite` (without ``repeat``).
+    """
+    from codesign.errors import ConfigError, SolverError
+    from codesign.formulation import formulation_spec
+    from codesign.solvers import solver_plugin
+    from codesign.study import load_study
+
+    if iters < 1:
+        raise ConfigError("--iters", f"expected an integer >= 1, got {iters}")
+    if not 1 <= samples <= 100:
+        raise ConfigError("--samples", f"expected an integer in 1..100, got {samples}")
+    inits = _names(init)
+    if not inits or any(i not in INITS for i in inits):
+        raise ConfigError("--init", f"expected zero and/or warm, got {init!r}")
+    forms, names, studies = _names(formulation), _names(solvers), _names(study)
+    for opt, vals in (("--formulation", forms), ("--solvers", names), ("--study", studies)):
+        if not vals:
+            raise ConfigError(opt, "expected a comma-separated list of names")
+    for f in forms:
+        formulation_spec(f, field="--formulation")
+    for s in names:
+        try:
+            if s != "compiled":
+                solver_plugin(s)
+        except SolverError:
+            raise ConfigError("--solvers", f"unknown solver {s!r}") from None
+    for s in studies:
+        try:
+            load_study(s, warn=False)
+        except ConfigError as exc:
+            raise ConfigError("--study", exc.expected) from None
+    return {"study_names": studies, "formulations": forms, "inits": inits, "solvers": names,
+            "samples": samples}

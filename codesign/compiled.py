@@ -58,10 +58,10 @@ import numpy as np
 from codesign.errors import CodesignError
 from codesign.imsmc_setup import ImsmcConfig, ImsmcSetup, imsmc_summary, sliding_variable
 from codesign.plant import NominalModel, Plant
-from codesign.problem import FastFunction, SubProblem
+from codesign.problem import FastFunction
 from codesign.reaching import clip_mu0, deviation, mu0_out_of_range
 from codesign.simulate import DIVERGENCE_THRESHOLD
-from codesign.solvers import make_solver
+from codesign.unrolled import UnrolledSolve, finite
 
 __all__ = [
     "DEFAULT_ITERS",
@@ -75,20 +75,15 @@ __all__ = [
     "disturbance_sequence",
 ]
 
-#: iterations per sub-solve when the config asks for an adaptive solver (fixed_iters = 0).
-#: From the zero start, on Example 1 (both cases) the adaptive solvers stop after at most
-#: 1 Gauss-Newton and 8 LM iterations (docs/performance.md); GN gets one spare iteration.
-DEFAULT_ITERS = {"gauss-newton": 2, "lm": 8}
+#: the most iterations per sub-solve when the config asks for an adaptive solver
+#: (fixed_iters = 0): the compiled solve then stops at the common stationarity criterion
+#: like the Python solver (:mod:`codesign.unrolled`, adaptive), within this many.
+DEFAULT_ITERS = {"gauss-newton": 8, "lm": 30}
 COMPILED_SOLVERS = ("gauss-newton", "lm")
 #: telemetry rows of the step's output ``y`` beyond x, u, s (see :attr:`CompiledImsmc.rows`)
-_FLAGS = ("mu0_raw", "mu0", "J", "iters", "in_band", "fallback", "clipped", "resolved",
+_FLAGS = ("mu0_raw", "mu0", "J", "iters", "opt", "in_band", "fallback", "clipped", "resolved",
           "G_tried", "failed_sub")
 _FAILED_SUB = {1: "L", 2: "full", 3: "LG"}  # failed_sub code → sub-problem name
-
-
-def _finite(x: ca.MX | ca.SX) -> ca.MX | ca.SX:
-    """1 when every entry is finite (``|x| < inf`` is false for NaN and ±inf)."""
-    return ca.mmin(ca.fabs(x) < ca.inf) if x.numel() else 1
 
 
 # --- C code generation and its cache ------------------------------------------------------
@@ -157,83 +152,6 @@ def compile_function(f: ca.Function, codegen: bool | None = None) -> ca.Function
 # --- the fixed-count solvers as CasADi graphs ---------------------------------------------
 
 
-class UnrolledSolve:
-    """``solve(v0, p) → (v, f(v), ok, G_abs)`` for one sub-problem: ``iters`` iterations of
-    the Python solver's own step formulas, unrolled; ``ok`` = ``v`` and ``f(v)`` finite."""
-
-    def __init__(self, sub: SubProblem, solver_name: str, options: dict[str, Any], iters: int):
-        solver = make_solver(solver_name, sub, {**options, "fixed_iters": iters})
-        lsq = solver.lsq  # type: ignore[attr-defined]
-        self.sub, self.options, self.iters = sub, solver.options, iters
-        self.fns = lsq.functions
-        self.bounded = bool(lsq.bounded)
-        self.lb, self.ub = np.asarray(lsq.lb, float), np.asarray(lsq.ub, float)
-        nv, np_ = sub.nv, sub.p.numel()
-        self.v0 = ca.MX.sym("v0", nv)
-        self.p = ca.MX.sym("p", np_)
-        body = self._gn if solver_name == "gauss-newton" else self._lm
-        v = body(self.v0, self.p)
-        f = self.fns["f"](v, self.p)
-        ok = ca.logic_and(_finite(v), _finite(f))
-        self.function = ca.Function(
-            f"solve_{sub.name}", [self.v0, self.p], [v, f, ok], ["v0", "p"], ["v", "f", "ok"]
-        )
-        # w from v: w_fixed of p with the free entries replaced (SubProblem.expand)
-        self.expand = ca.Function(f"expand_{sub.name}", [sub.v, sub.p], [sub.w_of_v])
-
-    def start(self, w: ca.MX, warm: bool) -> ca.MX:
-        """The first iterate: ``w``'s free entries (``warm``) or zero, slacks 0
-        (:meth:`codesign.problem.SubProblem.restrict`)."""
-        sub = self.sub
-        v = w[sub.free.tolist()] if warm else ca.MX.zeros(sub.free.size)
-        return ca.vertcat(v, ca.MX.zeros(sub.n_slack)) if sub.n_slack else v
-
-    def project(self, v: ca.MX) -> ca.MX:
-        if not self.bounded:
-            return v
-        return ca.fmin(ca.fmax(v, ca.DM(self.lb)), ca.DM(self.ub))
-
-    def _gn(self, v: ca.MX, p: ca.MX) -> ca.MX:
-        """:class:`codesign.solvers.gauss_newton.GaussNewton` with ``fixed_iters``: per
-        iteration one ``gn`` and the Armijo backtracking α = 1, ½, …; none accepted → v kept."""
-        c1, mb = float(self.options["c1"]), int(self.options["max_backtracks"])
-        nv, np_ = self.sub.nv, self.p.numel()
-        vs, ds, grads = ca.MX.sym("v", nv), ca.MX.sym("d", nv), ca.MX.sym("g", nv)
-        f0, ps, vts = ca.MX.sym("f0"), ca.MX.sym("p", np_), ca.MX.sym("vt", nv)
-        args = [vs, ds, f0, grads, ps]
-        level = ca.Function(f"{self.sub.name}_bt{mb}", args, [vs])  # no α accepted: v kept
-        for j in reversed(range(mb)):
-            vt = self.project(vs + (0.5**j) * ds)
-            ft = self.fns["f"](vt, ps)
-            accept = ft <= f0 + c1 * ca.dot(grads, vt - vs)
-            take = ca.Function("take", [*args, vts], [vts])
-            nxt = ca.Function("next", [*args, vts], [level(*args)])
-            switch = ca.Function.if_else(f"{self.sub.name}_bt{j}_sw", take, nxt)
-            level = ca.Function(f"{self.sub.name}_bt{j}", args, [switch(accept, *args, vt)])
-        v = self.project(v)
-        for _ in range(self.iters):
-            f, grad, d, _ = self.fns["gn"](v, p)
-            v = level(v, d, f, grad, p)
-        return v
-
-    def _lm(self, v: ca.MX, p: ca.MX) -> ca.MX:
-        """:class:`codesign.solvers.lm.LevenbergMarquardt` with ``fixed_iters``."""
-        v = self.project(v)
-        lam = float(self.options["tau"]) * ca.fmax(1e-12, self.fns["lm"](v, p, 1.0)[4])
-        nu = ca.MX(2.0)
-        for _ in range(self.iters):
-            f, _, d, pred_d, _, _ = self.fns["lm"](v, p, lam)
-            vt = self.project(v + d)
-            pred = self.fns["pred"](v, vt - v, p) if self.bounded else pred_d
-            ft = self.fns["f"](vt, p)
-            good = ca.logic_and(pred > 0, ft < f)
-            rho = (f - ft) / pred
-            v = ca.if_else(good, vt, v)
-            lam = ca.if_else(good, lam * ca.fmax(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3), lam * nu)
-            nu = ca.if_else(good, 2.0, 2.0 * nu)
-        return v
-
-
 # --- the compiled law ---------------------------------------------------------------------
 
 
@@ -282,11 +200,13 @@ class CompiledImsmc:
         self.options = setup.solver_options
         fixed = int(self.options["fixed_iters"])
         self.iters = int(iters) if iters else (fixed if fixed > 0 else DEFAULT_ITERS[config.solver])
+        self.adaptive = not iters and fixed <= 0  # stop at the criterion, within self.iters
         self.G0 = setup.G0
         self.w0 = setup.w0
         self.clips = setup.clips
         self.solves = {
-            n: UnrolledSolve(self.problem.subproblems[n], config.solver, self.options, self.iters)
+            n: UnrolledSolve(self.problem.subproblems[n], config.solver, self.options, self.iters,
+                             self.adaptive)
             for n in setup.subproblem_names
         }
         nx, nu, N = lay.nx, lay.nu, lay.N
@@ -313,14 +233,14 @@ class CompiledImsmc:
 
     def _branch_full(self) -> ca.Function:
         """Outside the band: full solve, μ0 rule, LG re-solve. ``(p, w_prev) → (w, ok,
-        mu_raw, clipped, resolved, G_tried, failed_sub)``."""
+        mu_raw, clipped, resolved, G_tried, failed_sub, iters, opt)``."""
         cfg, lay = self.config, self.layout
         p, w_prev = ca.MX.sym("p", lay.np), ca.MX.sym("w", lay.nw)
         i_mu, sl_G, sl_w = lay.w_slices()["mu0"].start, lay.w_slices()["G"], lay.p_slices()["wfix"]
         full = self.solves["full"]
-        v, _, ok = full.function(full.start(w_prev, cfg.init == "warm"), p)
+        v, _, ok, opt, n_it = full.function(full.start(w_prev, cfg.init == "warm"), p)
         w = full.expand(v, p)
-        tried = ca.if_else(_finite(v), ca.mmax(ca.fabs(w[sl_G])), 0)
+        tried = ca.if_else(finite(v), ca.mmax(ca.fabs(w[sl_G])), 0)
         mu_raw = w[i_mu]
         failed = ca.if_else(ok, 0, 2)
         clipped = resolved = ca.MX(0)
@@ -334,13 +254,14 @@ class CompiledImsmc:
             # the LG solve runs only when it is needed (a Switch, not an if_else)
             q = ca.MX.sym("q", lay.np)
             wq = q[sl_w]
-            v_lg, _, ok_lg = lg.function(lg.start(wq, True), q)
+            v_lg, _, ok_lg, opt_lg, it_lg = lg.function(lg.start(wq, True), q)
             w_lg = lg.expand(v_lg, q)
-            tried_lg = ca.if_else(_finite(v_lg), ca.mmax(ca.fabs(w_lg[sl_G])), 0)
-            f_lg = ca.Function("lg_solve", [q], [w_lg, ok_lg, tried_lg])
-            f_skip = ca.Function("lg_skip", [q], [q[sl_w], 1, 0])
+            tried_lg = ca.if_else(finite(v_lg), ca.mmax(ca.fabs(w_lg[sl_G])), 0)
+            f_lg = ca.Function("lg_solve", [q], [w_lg, ok_lg, tried_lg, opt_lg, it_lg])
+            f_skip = ca.Function("lg_skip", [q], [q[sl_w], 1, 0, 0, 0])
             sw = ca.Function.if_else("lg_switch", f_lg, f_skip)
-            w_r, ok_r, tried_r = sw(resolved, p2)
+            w_r, ok_r, tried_r, opt_r, it_r = sw(resolved, p2)
+            opt, n_it = ca.fmax(opt, opt_r), n_it + it_r  # the step's largest residual, as Python
             w = ca.if_else(resolved, w_r, w)
             failed = ca.if_else(ok, ca.if_else(ok_r, 0, 3), 2)
             ok = ca.logic_and(ok, ok_r)
@@ -349,7 +270,7 @@ class CompiledImsmc:
         else:
             mu_raw = ca.if_else(ok, mu_raw, math.nan)
         return ca.Function(
-            "branch_full", [p, w_prev], [w, ok, mu_raw, clipped, resolved, tried, failed]
+            "branch_full", [p, w_prev], [w, ok, mu_raw, clipped, resolved, tried, failed, n_it, opt]
         )
 
     def _branch_band(self) -> ca.Function:
@@ -357,10 +278,10 @@ class CompiledImsmc:
         lay = self.layout
         p, w_prev = ca.MX.sym("p", lay.np), ca.MX.sym("w", lay.nw)
         sol = self.solves["L"]
-        v, _, ok = sol.function(sol.start(w_prev, self.config.init == "warm"), p)
+        v, _, ok, opt, n_it = sol.function(sol.start(w_prev, self.config.init == "warm"), p)
         w = sol.expand(v, p)
         return ca.Function(
-            "branch_band", [p, w_prev], [w, ok, math.nan, 0, 0, 0, ca.if_else(ok, 0, 1)]
+            "branch_band", [p, w_prev], [w, ok, math.nan, 0, 0, 0, ca.if_else(ok, 0, 1), n_it, opt]
         )
 
     @cached_property
@@ -382,15 +303,14 @@ class CompiledImsmc:
         assert p.numel() == lay.np
         in_band = ca.sqrt(ca.sumsqr(s)) <= cfg.Omega
         branch = ca.Function.if_else("band_switch", self._branch_band(), self._branch_full())
-        w_new, ok, mu_raw, clipped, resolved, tried, failed = branch(in_band, p, w_prev)
+        w_new, ok, mu_raw, clipped, resolved, tried, failed, n_it, opt = branch(in_band, p, w_prev)
         w = ca.if_else(ok, w_new, w_prev)  # fallback: keep the previous (L, G, μ0)
         u, _, _, J = self.problem.functions["law"](w, p)
         Ukm1 = ca.vertcat(u, st["Ukm1"][: nu * (N - 1)])
         x_next = ca.mtimes(ca.reshape(a, nx, nx), x) + ca.mtimes(ca.DM(model.B), u) + fk
         z_next = ca.vertcat(x_next, Xk, Xkm1, Ukm1, w, varpi, s, 0)
-        n_solves = ca.if_else(in_band, 1, 1 + resolved)
         flags = {
-            "mu0_raw": mu_raw, "mu0": w[sl["mu0"]], "J": J, "iters": self.iters * n_solves,
+            "mu0_raw": mu_raw, "mu0": w[sl["mu0"]], "J": J, "iters": n_it, "opt": opt,
             "in_band": in_band, "fallback": 1 - ok, "clipped": clipped, "resolved": resolved,
             "G_tried": tried, "failed_sub": failed,
         }
@@ -487,7 +407,7 @@ class CompiledImsmc:
             float(np.abs(G).max()) if G.size else 0.0,
             float(t["G_tried"].max()) if G.size else 0.0,
             float(np.linalg.norm(G, axis=1).max()) if G.size else 0.0,
-            {"compiled_iters": self.iters},
+            {"compiled_iters": self.iters, "compiled_adaptive": self.adaptive},
         )
 
 

@@ -116,7 +116,7 @@ def test_resolve_always_and_bounds_formulation() -> None:
 def test_nonfinite_solve_falls_back() -> None:
     """A non-finite iterate is the fixed-count failure: the step keeps the previous w."""
     law = _law({"solver": "lm", "solver_options": {"fixed_iters": 2}}, steps=3)
-    v, f, ok = law.solves["full"].function(np.full(law.solves["full"].sub.nv, np.nan),
+    v, f, ok, *_ = law.solves["full"].function(np.full(law.solves["full"].sub.nv, np.nan),
                                            np.zeros(law.layout.np))
     assert int(ok) == 0
     # a NaN x(0) makes every solve non-finite: every step falls back and w stays w(0)

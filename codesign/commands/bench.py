@@ -1,5 +1,6 @@
 """``codesign bench``: the solver benchmark table (per-step solve, closed loop, Monte Carlo,
-scaling) and the problem suite (codesign.bench_suite), with ratios measured in the same run."""
+scaling) and the problem suite (codesign.bench_suite) with its figures
+(codesign.bench_figures), with ratios measured in the same run."""
 
 from __future__ import annotations
 
@@ -13,14 +14,15 @@ NAME = "bench"
 HELP = "benchmark the per-step solvers on a problem suite, the closed loop and the Monte Carlo"
 
 
-def _names(text: str) -> list[str]:
-    return [t.strip() for t in text.split(",") if t.strip()]
-
-
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true",
                    help="fewer samples, 1,000 Monte Carlo runs, fewer sizes (< 60 s)")
     p.add_argument("--json", type=Path, metavar="FILE", help="also write every number to FILE")
+    p.add_argument("--out", type=Path, metavar="DIR",
+                   help="write bench.json and the suite's figures (work-precision, iterations, "
+                        "failures; PNG and PDF) into the folder DIR")
+    p.add_argument("--force", action="store_true",
+                   help="replace an --out folder that is not a codesign output")
     p.add_argument("--iters", type=int, default=2,
                    help="fixed Gauss-Newton iterations of the compiled path (default 2)")
     p.add_argument("--study", default="example1-case1,example1-case2",
@@ -35,49 +37,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--suite-only", action="store_true", help="only the problem suite")
 
 
-def _check(args: argparse.Namespace) -> dict:
-    from codesign.errors import ConfigError, SolverError
-    from codesign.formulation import formulation_spec
-    from codesign.solvers import solver_plugin
-    from codesign.study import load_study
-
-    if args.iters < 1:
-        raise ConfigError("--iters", f"expected an integer >= 1, got {args.iters}")
-    if not 1 <= args.samples <= 100:
-        raise ConfigError("--samples", f"expected an integer in 1..100, got {args.samples}")
-    inits = _names(args.init)
-    if not inits or any(i not in ("zero", "warm") for i in inits):
-        raise ConfigError("--init", f"expected zero and/or warm, got {args.init!r}")
-    forms, solvers, studies = _names(args.formulation), _names(args.solvers), _names(args.study)
-    for opt, vals in (("--formulation", forms), ("--solvers", solvers), ("--study", studies)):
-        if not vals:
-            raise ConfigError(opt, "expected a comma-separated list of names")
-    for f in forms:
-        formulation_spec(f, field="--formulation")
-    for s in solvers:
-        try:
-            if s != "compiled":
-                solver_plugin(s)
-        except SolverError:
-            raise ConfigError("--solvers", f"unknown solver {s!r}") from None
-    for s in studies:
-        try:
-            load_study(s, warn=False)
-        except ConfigError as exc:
-            raise ConfigError("--study", exc.expected) from None
-    return {"study_names": studies, "formulations": forms, "inits": inits, "solvers": solvers,
-            "samples": args.samples}
-
-
 def main(args: argparse.Namespace) -> int:
     from codesign.bench import BenchReport, format_table, run_bench
-    from codesign.bench_suite import run_suite, suite_table
+    from codesign.bench_suite import run_suite, suite_arguments, suite_table
     from codesign.paths import check_target
-    from codesign.results import provenance, write_json
+    from codesign.results import atomic_dir, check_out, provenance, write_json
 
-    suite_args = _check(args)
+    suite_args = suite_arguments(args.study, args.formulation, args.init, args.solvers,
+                                 args.samples, args.iters)
     if args.json is not None:
         check_target(args.json, "--json", folder=False)  # before the benchmark, not after it
+    if args.out is not None:
+        check_out(args.out, force=args.force)
     progress("benchmarking the problem suite…")
     suite = run_suite(**suite_args, repeat=1 if args.quick else 3)
     if args.suite_only:
@@ -88,8 +59,16 @@ def main(args: argparse.Namespace) -> int:
         print(format_table(report))
         report.rows = report.rows + suite
     print(suite_table(suite))
+    json.dumps(report.as_dict(), allow_nan=True)  # fail here, not later, on a non-JSON value
     if args.json:
         write_json(args.json, report.as_dict())
         progress(f"wrote {args.json}")
-    json.dumps(report.as_dict(), allow_nan=True)  # fail here, not later, on a non-JSON value
+    if args.out is not None:
+        from codesign.bench_figures import write_figures
+
+        with atomic_dir(args.out, force=args.force) as tmp:
+            write_json(tmp / "bench.json", report.as_dict())
+            write_json(tmp / "provenance.json", report.provenance)
+            write_figures(report.rows, tmp)
+        progress(f"wrote {args.out}")
     return 0

@@ -53,7 +53,7 @@ def test_step_solve_compiled(benchmark, step0) -> None:  # noqa: ANN001
     solve = UnrolledSolve(sub, "gauss-newton", make_solver("gauss-newton", sub, {}).options, 2)
     fn = FastFunction(compile_function(solve.function))
     v0 = np.zeros(sub.nv)
-    _, _, ok = benchmark(fn, v0, p)
+    _, _, ok, *_ = benchmark(fn, v0, p)
     assert ok[0] == 1
 
 
