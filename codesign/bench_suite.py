@@ -10,8 +10,8 @@ Problems are sampled over formulation × start (``zero``, ``warm``) × sub-probl
   random data windows, the zero or a random warm iterate.
 
 Per sample and solver: wall time of the solve (median of ``repeat`` calls), iterations,
-final ``f``, ``opt`` (the KKT residual of :mod:`codesign.solvers`, recomputed for the
-compiled path from its answer), ``gap = f − f_ref`` and status. ``f_ref`` is the smaller of
+final ``f``, ``opt`` (the KKT residual of :mod:`codesign.solvers`; for ``compiled`` and
+``compiled-fixed`` an output of the compiled solve), ``gap = f − f_ref`` and status. ``f_ref`` is the smaller of
 IPOPT at ``tol = 1e-12`` and the best ``f`` of any solver on that sample (UBS-20's minimiser
 is not unique and the problems are non-convex, so IPOPT alone is not always the tightest);
 ``ref`` in each sample says which one it was.
@@ -30,7 +30,7 @@ import numpy as np
 __all__ = ["SuitePoint", "SUITE_SOLVERS", "closed_loop_points", "random_points", "run_suite",
            "suite_table", "suite_arguments"]
 
-SUITE_SOLVERS = ("ipopt", "sqpmethod", "gauss-newton", "lm", "compiled")
+SUITE_SOLVERS = ("ipopt", "sqpmethod", "gauss-newton", "lm", "compiled", "compiled-fixed")
 SUBPROBLEMS = ("full", "LG", "L")
 INITS = ("zero", "warm")
 #: the tight reference
@@ -117,7 +117,8 @@ def _pick(points: list[SuitePoint], sub: str, n: int) -> list[SuitePoint]:
     return [cand[i] for i in np.linspace(0, len(cand) - 1, n).round().astype(int)]
 
 
-def _solve_all(pt: SuitePoint, solvers: Sequence[str], repeat: int, cache: dict) -> dict[str, Any]:
+def _solve_all(pt: SuitePoint, solvers: Sequence[str], repeat: int, cache: dict,
+               iters: int = 2) -> dict[str, Any]:
     from codesign.solvers import make_solver
 
     sub = pt.problem.subproblems[pt.subproblem]
@@ -125,7 +126,8 @@ def _solve_all(pt: SuitePoint, solvers: Sequence[str], repeat: int, cache: dict)
     for name in solvers:
         key = (id(pt.problem), pt.subproblem, name)
         if key not in cache:
-            cache[key] = _CompiledSolver(sub) if name == "compiled" else make_solver(name, sub, {})
+            cache[key] = (_CompiledSolver(sub, COMPILED[name], iters) if name in COMPILED
+                          else make_solver(name, sub, {}))
         solver = cache[key]
         r = solver.solve(pt.v0, pt.p)
         ns = []
@@ -152,30 +154,33 @@ def _solve_all(pt: SuitePoint, solvers: Sequence[str], repeat: int, cache: dict)
 
 
 class _CompiledSolver:
-    """The compiled fixed-iteration Gauss-Newton solve (:class:`codesign.compiled.UnrolledSolve`,
-    ``COMPILED_ITERS`` iterations) with ``opt`` and status recomputed by the common criterion."""
+    """The compiled Gauss-Newton solve (:class:`codesign.unrolled.UnrolledSolve`): ``compiled``
+    the default of the compiled loop (adaptive, at most ``DEFAULT_ITERS``), ``compiled-fixed``
+    exactly ``iters`` iterations; ``opt`` and ``iters`` are outputs of the compiled solve, the
+    status is the common criterion on them."""
 
-    def __init__(self, sub: Any) -> None:
-        from codesign.compiled import UnrolledSolve
+    def __init__(self, sub: Any, adaptive: bool, iters: int) -> None:
+        from codesign.compiled import DEFAULT_ITERS
         from codesign.problem import FastFunction
-        from codesign.solvers import make_solver
+        from codesign.unrolled import UnrolledSolve
 
-        self.unrolled = UnrolledSolve(sub, "gauss-newton", {}, COMPILED_ITERS)
+        n = DEFAULT_ITERS["gauss-newton"] if adaptive else iters
+        self.unrolled = UnrolledSolve(sub, "gauss-newton", {}, n, adaptive=adaptive)
         self.fn = FastFunction(self.unrolled.function)
-        ref = make_solver("gauss-newton", sub, {})
-        self.gn, self.gtol = ref.lsq.gn, float(ref.options["gtol"])  # type: ignore[attr-defined]
+        self.gtol, self.limit = self.unrolled.gtol, "max_iter" if adaptive else "fixed"
 
     def solve(self, v0: np.ndarray, p: np.ndarray) -> Any:
         from codesign.solvers import SolveResult, stationary
 
-        v, f, ok = self.fn(v0, p)
-        v, f = v.copy(), float(f[0])
-        opt = float(self.gn(v, p)[3][0]) if ok[0] else math.nan
-        status = ("ok" if stationary(opt, f, self.gtol) else "fixed") if ok[0] else "nonfinite"
-        return SolveResult(v=v, f=f, iters=COMPILED_ITERS, status=status, opt=opt)
+        v, f, ok, opt, n_it = self.fn(v0, p)
+        f, opt = float(f[0]), float(opt[0]) if ok[0] else math.nan
+        status = ("ok" if stationary(opt, f, self.gtol) else self.limit) if ok[0] else "nonfinite"
+        return SolveResult(v=v.copy(), f=f, iters=int(n_it[0]), status=status, opt=opt)
 
 
-#: iterations of the compiled path in the suite (the sweep's default fixed count)
+#: compiled solvers of the suite: name → adaptive (the compiled loop's default) or fixed
+COMPILED = {"compiled": True, "compiled-fixed": False}
+#: iterations of ``compiled-fixed`` (the old default fixed count)
 COMPILED_ITERS = 2
 
 
@@ -187,6 +192,7 @@ def run_suite(
     samples: int = 4,
     repeat: int = 3,
     seed: int = 11,
+    iters: int = COMPILED_ITERS,
 ) -> list[dict[str, Any]]:
     """The suite's rows: one per formulation × start × sub-problem × solver, each with its
     per-sample ``{us, iters, f, opt, gap, status, source, ref}`` and ``median_us``/``p95_us``."""
@@ -203,7 +209,7 @@ def run_suite(
                 pts = _pick(loop_pts, sub, samples) + [q for q in rand if q.subproblem == sub]
                 per: dict[str, list[dict[str, Any]]] = {s: [] for s in solvers}
                 for pt in pts:
-                    for name, v in _solve_all(pt, solvers, repeat, cache).items():
+                    for name, v in _solve_all(pt, solvers, repeat, cache, iters).items():
                         per[name].append({**v, "source": pt.source})
                 for name in solvers:
                     us = [x["us"] for x in per[name]]
@@ -252,11 +258,11 @@ def suite_arguments(study: str, formulation: str, init: str, solvers: str, sampl
     ----------
     study, formulation, init, solvers
         Comma-separated built-in studies, registered formulations, starts (``zero``,
-        ``warm``) and solvers (registered ones and ``compiled``).
+        ``warm``) and solvers (registered ones, ``compiled``, ``compiled-fixed``).
     samples
         Closed-loop samples per cell, 1…100.
     iters
-        Fixed iterations of the compiled path, ≥ 1.
+        Iterations of ``compiled-fixed``, ≥ 1.
 
     Returns
     -------
@@ -283,7 +289,7 @@ def suite_arguments(study: str, formulation: str, init: str, solvers: str, sampl
         formulation_spec(f, field="--formulation")
     for s in names:
         try:
-            if s != "compiled":
+            if s not in COMPILED:
                 solver_plugin(s)
         except SolverError:
             raise ConfigError("--solvers", f"unknown solver {s!r}") from None
@@ -293,4 +299,4 @@ def suite_arguments(study: str, formulation: str, init: str, solvers: str, sampl
         except ConfigError as exc:
             raise ConfigError("--study", exc.expected) from None
     return {"study_names": studies, "formulations": forms, "inits": inits, "solvers": names,
-            "samples": samples}
+            "samples": samples, "iters": iters}

@@ -20,7 +20,21 @@ from codesign.errors import CodesignError, Terminated, terminate_as_exception
 __all__ = ["main", "build_parser"]
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser of every subcommand; with ``command``, only that subcommand's options are
+    added (the others keep their name and help): some commands' options import heavy
+    modules, and a run should not pay for them (docs/performance.md, start-up).
+
+    Parameters
+    ----------
+    command
+        The subcommand about to run, or ``None`` for all.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The parser.
+    """
     import codesign.commands as pkg
 
     parser = argparse.ArgumentParser(
@@ -32,7 +46,8 @@ def build_parser() -> argparse.ArgumentParser:
         if not getattr(mod, "NAME", ""):
             continue
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
-        mod.add_arguments(p)
+        if command is None or command == mod.NAME:
+            mod.add_arguments(p)
         p.set_defaults(_main=mod.main)
     return parser
 
@@ -42,7 +57,8 @@ def _warning_line(message, category, filename, lineno, file=None, line=None) -> 
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(next((a for a in argv if not a.startswith("-")), None))
     args = parser.parse_args(argv)
     warnings.showwarning = _warning_line
     try:

@@ -55,6 +55,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from codesign.disk_cache import cache_dir
 from codesign.errors import CodesignError
 from codesign.imsmc_setup import ImsmcConfig, ImsmcSetup, imsmc_summary, sliding_variable
 from codesign.plant import NominalModel, Plant
@@ -87,10 +88,6 @@ _FAILED_SUB = {1: "L", 2: "full", 3: "LG"}  # failed_sub code → sub-problem na
 
 
 # --- C code generation and its cache ------------------------------------------------------
-
-
-def cache_dir() -> Path:
-    return Path(os.environ.get("CODESIGN_CACHE") or Path.home() / ".cache" / "codesign")
 
 
 def c_compiler() -> str | None:
@@ -147,9 +144,6 @@ def compile_function(f: ca.Function, codegen: bool | None = None) -> ca.Function
                 return f
             os.replace(lib, out)  # atomic: a concurrent worker sees the whole library or none
     return ca.external(name, str(out))
-
-
-# --- the fixed-count solvers as CasADi graphs ---------------------------------------------
 
 
 # --- the compiled law ---------------------------------------------------------------------

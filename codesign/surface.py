@@ -226,12 +226,55 @@ def certify_surface(model: NominalModel, G: Any, solver: str = "SCS", margin: fl
 _DESIGNS: dict[tuple[Any, ...], SurfaceDesign] = {}
 
 
+def _versions() -> list[str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = []
+    for pkg in ("cvxpy", "scs", "clarabel", "numpy"):
+        try:
+            out.append(f"{pkg}={version(pkg)}")
+        except PackageNotFoundError:
+            out.append(f"{pkg}=none")
+    return out
+
+
+def _design_valid(model: NominalModel, value: dict[str, Any]) -> bool:
+    """A stored design is used only if it is a certificate for this model: R1 ≻ 0, γ > 0,
+    the UBS-8 matrix recomputed with numpy negative definite, and ``G = R_g R1⁻¹``."""
+    n1, nu = model.nx - model.nu, model.nu
+    R1, Rg, G = (np.array(value[k], dtype=float) for k in ("R1", "Rg", "G"))
+    gamma = float(value["gamma"])
+    if R1.shape != (n1, n1) or Rg.shape != (nu, n1) or G.shape != (nu, n1):
+        return False
+    M = lmi_matrix(lmi_blocks(model), R1, Rg, gamma)
+    return (bool(np.linalg.eigvalsh((R1 + R1.T) / 2).min() > 0) and gamma > 0
+            and bool(np.linalg.eigvalsh((M + M.T) / 2).max() < 0)
+            and np.allclose(G, np.linalg.solve(R1.T, Rg.T).T, rtol=1e-9, atol=1e-12))
+
+
 def cached_design(model: NominalModel, solver: str = "SCS") -> SurfaceDesign:
-    """:func:`design_surface` remembered per nominal model and solver: a sweep over Δ or
-    x(0) solves the LMI once per process instead of once per run."""
-    key = (solver.upper(), *((m.shape, m.tobytes()) for m in (model.A, model.B, model.D, model.E)))
+    """:func:`design_surface` remembered per nominal model and solver: in the process (a
+    sweep over Δ or x(0) solves the LMI once) and on disk (:mod:`codesign.disk_cache`, kind
+    ``lmi``, keyed by the model's matrices, the solver and the versions of cvxpy, SCS,
+    Clarabel and numpy), so a new process neither imports cvxpy nor solves the LMI again.
+    A stored entry is used only if it certifies Lemma 1 for the model (:func:`_design_valid`);
+    the values are stored exactly (JSON round-trips floats), so a cached design gives the
+    same bytes as a fresh one."""
+    from codesign.disk_cache import cache_key, cached_json
+
+    mats = [(m.shape, m.tobytes()) for m in (model.A, model.B, model.D, model.E)]
+    key = (solver.upper(), *mats)
     if key not in _DESIGNS:
-        _DESIGNS[key] = design_surface(model, solver=solver)
+        def compute() -> dict[str, Any]:
+            d = design_surface(model, solver=solver)
+            return {**d.as_dict(), "Rg": d.Rg.tolist(), "solver": d.solver}
+
+        h = cache_key("lmi-v1", solver.upper(), *[[list(s), b.hex()] for s, b in mats], *_versions())
+        v = cached_json("lmi", h, compute, lambda v: _design_valid(model, v))
+        _DESIGNS[key] = SurfaceDesign(
+            G=np.array(v["G"], dtype=float), R1=np.array(v["R1"], dtype=float),
+            Rg=np.array(v["Rg"], dtype=float), gamma=float(v["gamma"]), max_eig=float(v["max_eig"]),
+            solver=str(v["solver"]), normalization=str(v["normalization"]))
     return _DESIGNS[key]
 
 

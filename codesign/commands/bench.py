@@ -24,14 +24,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--force", action="store_true",
                    help="replace an --out folder that is not a codesign output")
     p.add_argument("--iters", type=int, default=2,
-                   help="fixed Gauss-Newton iterations of the compiled path (default 2)")
+                   help="fixed Gauss-Newton iterations of 'compiled-fixed' and the step/loop cases (default 2)")
     p.add_argument("--study", default="example1-case1,example1-case2",
                    help="comma-separated built-in studies whose closed loops give suite points")
     p.add_argument("--formulation", default="paper,regularized,certified",
                    help="comma-separated formulations of the suite (any registered one)")
     p.add_argument("--init", default="zero,warm", help="starts of the suite: zero, warm")
-    p.add_argument("--solvers", default="ipopt,sqpmethod,gauss-newton,lm,compiled",
-                   help="comma-separated solvers of the suite (registered ones and 'compiled')")
+    p.add_argument("--solvers", default="ipopt,sqpmethod,gauss-newton,lm,compiled,compiled-fixed",
+                   help="comma-separated solvers of the suite: registered ones, 'compiled' (the "
+                        "compiled loop's adaptive count), 'compiled-fixed' (--iters iterations)")
     p.add_argument("--samples", type=int, default=4,
                    help="closed-loop samples per formulation x start x sub-problem (1..100)")
     p.add_argument("--suite-only", action="store_true", help="only the problem suite")

@@ -21,7 +21,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from codesign.figures import plot_panels
     from codesign.results import atomic_dir, check_out, run_bytes, write_run
     from codesign.runner import run_study
 
@@ -44,6 +43,8 @@ def main(args: argparse.Namespace) -> int:
         write_run(tmp, study.raw, runs, output=study.output, seed=study.seed,
                   extra_provenance={"simulator": study.simulator.record()})
         if not args.no_plot:
+            from codesign.figures import plot_panels  # matplotlib only when plotting
+
             panels = [f"x{i + 1}" for i in range(study.plant.nx)] + [f"u{i + 1}" for i in range(study.plant.nu)]
             panels += [f"s{i + 1}" for i in range(study.plant.nu)]
             if study.output is not None:
