@@ -59,10 +59,15 @@ def _trajectory_bytes(base: Mapping[str, Any]) -> int:
     return 8 * (int(base.get("steps", 200)) + 1) * (nx + 2 * nu)
 
 
-def auto_chunk_size(pending: int, workers: int) -> int:
-    """Runs per task: about 8 tasks per worker, at most 16 runs (a SIGKILL loses at most the
-    in-flight chunks, and the progress bar moves)."""
-    return max(1, min(16, pending // max(1, 8 * workers)))
+#: the most runs per task: a Python run takes ~0.1 s, a compiled one ~0.3 ms (its per-chunk
+#: overhead, a few ms, must be spread over enough runs; docs/performance.md)
+MAX_CHUNK = {"python": 16, "compiled": 256}
+
+
+def auto_chunk_size(pending: int, workers: int, engine: str = "python") -> int:
+    """Runs per task: about 8 tasks per worker, at most :data:`MAX_CHUNK` runs of the engine
+    (a SIGKILL loses at most the in-flight chunks, and the progress bar moves)."""
+    return max(1, min(MAX_CHUNK.get(engine, 16), pending // max(1, 8 * workers)))
 
 
 def chunked(items: Sequence[Item], size: int) -> list[list[Item]]:
@@ -86,7 +91,7 @@ def run_items(
     executed. A progress bar (runs, failures, diverged, rate) goes to stderr when asked."""
     from tqdm import tqdm
 
-    size = chunk_size or auto_chunk_size(len(items), workers)
+    size = chunk_size or auto_chunk_size(len(items), workers, engine)
     bad: Counter[str] = Counter()
     done = 0
     with tqdm(

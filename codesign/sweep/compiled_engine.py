@@ -26,7 +26,8 @@ from codesign.plant import DisturbanceWindow, Plant, as_matrix
 
 __all__ = ["run_batch", "configs_for"]
 
-_CACHE: dict[str, CompiledImsmc] = {}  # per process: one compiled law per structural key
+#: per process, per structural key: the built study and its compiled law (None: no compiled form)
+_CACHE: dict[str, tuple[Any, CompiledImsmc | None]] = {}
 
 
 def _structure_key(table: Mapping[str, Any]) -> str:
@@ -108,24 +109,27 @@ def run_batch(
             results[i] = _failed(exc)
     for key, members in groups.items():
         try:
-            with warnings.catch_warnings(), np.errstate(all="ignore"):
-                warnings.simplefilter("ignore")
-                study = build_study(members[0][1], warn=False)
-                params = parse_params(
-                    ImsmcConfig, study.controller_params.get("imsmc"), prefix="imsmc"
-                )
-                realism = study.simulator.u_max is not None or study.simulator.noise_std is not None
-                # the compiled loop has no saturation or noise: such runs go to the python engine
-                if study.controllers[0] != "imsmc" or params.solver not in COMPILED_SOLVERS or realism:
-                    for i, _ in members:
-                        results[i] = _python_result(python, configs[i])
-                    continue
-                if key not in _CACHE:
-                    _CACHE[key] = CompiledImsmc(study.plant.nominal(), params, study.steps)
-            law = _CACHE[key]
+            if key not in _CACHE:  # one study build per structure and process, not per chunk
+                with warnings.catch_warnings(), np.errstate(all="ignore"):
+                    warnings.simplefilter("ignore")
+                    study = build_study(members[0][1], warn=False)
+                    params = parse_params(
+                        ImsmcConfig, study.controller_params.get("imsmc"), prefix="imsmc"
+                    )
+                    realism = study.simulator.u_max is not None or study.simulator.noise_std is not None
+                    # the compiled loop has no saturation or noise: such runs go to the python engine
+                    compiled = (study.controllers[0] == "imsmc" and params.solver in COMPILED_SOLVERS
+                                and not realism)
+                    _CACHE[key] = (study, CompiledImsmc(study.plant.nominal(), params, study.steps)
+                                   if compiled else None)
+            study, law = _CACHE[key]
         except Exception as exc:
             for i, _ in members:
                 results[i] = _failed(exc)
+            continue
+        if law is None:
+            for i, _ in members:
+                results[i] = _python_result(python, configs[i])
             continue
         runs_in: list[tuple[int, Plant, np.ndarray]] = []
         for i, table in members:
