@@ -72,8 +72,8 @@ def _order(names: Sequence[str], first: Sequence[str]) -> list[str]:
 def _work_precision(pooled: dict, solvers: list[str], forms: list[str], colors: dict) -> Any:
     from codesign.figures import PAGE_WIDTH, plt
 
-    fig, axes = plt.subplots(1, len(forms), figsize=(PAGE_WIDTH, 2.6), squeeze=False,
-                             sharey=True, constrained_layout=True)
+    fig, axes = plt.subplots(1, len(forms), figsize=(PAGE_WIDTH, 2.9), squeeze=False,
+                             sharex=True, sharey=True, constrained_layout=True)
     for ax, form in zip(axes[0], forms, strict=True):
         for s in solvers:
             ss = [x for x in pooled.get((s, form), []) if math.isfinite(x["gap"])]
@@ -88,7 +88,13 @@ def _work_precision(pooled: dict, solvers: list[str], forms: list[str], colors: 
         ax.axvline(GAP_FLOOR, color="0.6", lw=0.5, ls=":")
         ax.grid(True, which="major", alpha=0.4)
     axes[0][0].set_ylabel("wall time per solve (µs)")
-    axes[0][-1].legend(loc="best", frameon=False)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    for ax in axes[0][1:]:  # every solver once, from whichever panel has it
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), frameon=False)
     fig.suptitle(f"Work-precision (gap ≤ {GAP_FLOOR:.0e} drawn at the dotted line; "
                  "large marker = median)", fontsize=8)
     return fig
