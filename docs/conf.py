@@ -19,7 +19,8 @@ copyright = "2026, codesign developers"  # noqa: A001
 
 extensions = ["myst_nb", "sphinx.ext.autodoc", "numpydoc", "sphinx.ext.mathjax"]
 source_suffix = {".md": "myst-nb", ".ipynb": "myst-nb"}
-exclude_patterns = ["_build", "results", "bench-suite.md", "Thumbs.db", ".DS_Store"]  # bench-suite.md: a generated table, included in README
+# bench-suite.md: a generated table without a title, shown in the README
+exclude_patterns = ["_build", "results", "bench-suite.md", "Thumbs.db", ".DS_Store"]
 html_theme = "furo"
 html_title = "codesign"
 
