@@ -159,7 +159,7 @@ class _CompiledSolver:
     exactly ``iters`` iterations; ``opt`` and ``iters`` are outputs of the compiled solve, the
     status is the common criterion on them."""
 
-    def __init__(self, sub: Any, adaptive: bool, iters: int) -> None:
+    def __init__(self, sub: Any, adaptive: bool = True, iters: int = 2) -> None:
         from codesign.compiled import DEFAULT_ITERS
         from codesign.problem import FastFunction
         from codesign.unrolled import UnrolledSolve
@@ -167,14 +167,15 @@ class _CompiledSolver:
         n = DEFAULT_ITERS["gauss-newton"] if adaptive else iters
         self.unrolled = UnrolledSolve(sub, "gauss-newton", {}, n, adaptive=adaptive)
         self.fn = FastFunction(self.unrolled.function)
-        self.gtol, self.limit = self.unrolled.gtol, "max_iter" if adaptive else "fixed"
+        self.gtol = self.unrolled.gtol
 
     def solve(self, v0: np.ndarray, p: np.ndarray) -> Any:
         from codesign.solvers import SolveResult, stationary
 
         v, f, ok, opt, n_it = self.fn(v0, p)
         f, opt = float(f[0]), float(opt[0]) if ok[0] else math.nan
-        status = ("ok" if stationary(opt, f, self.gtol) else self.limit) if ok[0] else "nonfinite"
+        # not stationary: "fixed" (the budget used up), usable, as the compiled loop uses it
+        status = ("ok" if stationary(opt, f, self.gtol) else "fixed") if ok[0] else "nonfinite"
         return SolveResult(v=v.copy(), f=f, iters=int(n_it[0]), status=status, opt=opt)
 
 
