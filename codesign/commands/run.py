@@ -26,7 +26,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from codesign.ensemble import DEFAULT_JITTER, check_ensemble, run_ensemble, write_ensemble
-    from codesign.figures import plot_panels
     from codesign.results import atomic_dir, check_out, run_bytes, write_run
     from codesign.runner import run_study
 
@@ -60,6 +59,8 @@ def main(args: argparse.Namespace) -> int:
         if members is not None:
             write_ensemble(tmp, members, ens[1], study.seed)
         if not args.no_plot:
+            from codesign.figures import plot_panels  # matplotlib only when plotting
+
             panels = [f"x{i + 1}" for i in range(study.plant.nx)] + [f"u{i + 1}" for i in range(study.plant.nu)]
             panels += [f"s{i + 1}" for i in range(study.plant.nu)]
             if study.output is not None:
