@@ -35,7 +35,8 @@ from codesign.runner import ControllerRun, run_controller
 from codesign.study import Study
 
 __all__ = [
-    "DEFAULT_JITTER", "MEMBER_COLUMNS", "check_ensemble", "jitter_x0", "member_row", "run_ensemble", "summarize",
+    "DEFAULT_JITTER", "MEMBER_COLUMNS", "check_ensemble", "jitter_x0", "member_study", "member_row", "run_ensemble",
+    "summarize",
     "describe", "ensemble_csv", "write_ensemble", "collapse_members", "law_extent",
 ]
 
@@ -99,6 +100,26 @@ def jitter_x0(x0: np.ndarray, eps: float, seed: int, member: int) -> np.ndarray:
         return x0.copy()
     z = np.random.default_rng([int(seed), int(member)]).standard_normal(x0.shape)
     return x0 + eps * max(float(np.abs(x0).max(initial=0.0)), 1.0) * z
+
+
+def member_study(study: Study, eps: float, member: int) -> Study:
+    """Member ``member``'s study: ``study`` from the jittered x(0) of :func:`jitter_x0`.
+
+    Parameters
+    ----------
+    study : Study
+        A validated study (its seed seeds the jitter).
+    eps : float
+        Relative jitter.
+    member : int
+        Member index (0: ``study``'s own x(0)).
+
+    Returns
+    -------
+    Study
+        The study with its x(0) replaced.
+    """
+    return dataclasses.replace(study, x0=jitter_x0(study.x0, eps, study.seed, member))
 
 
 def law_extent(run: ControllerRun) -> tuple[float, float]:
@@ -190,9 +211,8 @@ def run_ensemble(
         if progress is not None:
             progress(f"{name} × {n} members")
         for m in range(n):
-            member = dataclasses.replace(study, x0=jitter_x0(study.x0, eps, study.seed, m))
             with np.errstate(all="ignore"):
-                run = run_controller(member, name)
+                run = run_controller(member_study(study, eps, m), name)
             if m == 0:
                 runs[name] = run
             rows.append(member_row(name, m, run))

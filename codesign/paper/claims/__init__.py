@@ -53,7 +53,7 @@ from codesign.paper.claims.ledger import (
     write_ledger,
 )
 from codesign.paper.claims.lemma1 import judge_lmi
-from codesign.paper.claims.theorem1 import judge_band, judge_source, judge_stability
+from codesign.paper.claims.theorem1 import judge_band, judge_source, judge_stability, judge_stability_ensemble
 from codesign.paper.claims.variations import judge_ledger, reading_choice, reproduce_extra
 
 #: every claim of the ledger, in id order
@@ -88,5 +88,6 @@ __all__ = [
     "judge_phi0",
     "judge_source",
     "judge_stability",
+    "judge_stability_ensemble",
     "judge_tuning",
 ]

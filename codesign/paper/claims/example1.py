@@ -30,6 +30,7 @@ from codesign.paper.claims.common import (
     TOL,
     UNTESTABLE,
     WARM,
+    WARM_MEMBERS,
     beats,
     chosen,
     fmt_settle,
@@ -51,14 +52,15 @@ __all__ = [
 def _measure_faster(study: str) -> Callable[[RunCache], dict[str, Any]]:
     def measure(runs: RunCache) -> dict[str, Any]:
         ims = runs.get(study, "imsmc")
-        warm = runs.get(study, *WARM)
+        warm = runs.members(study, *WARM, n=WARM_MEMBERS)  # chaotic: only what all members share
         return {
             "imsmc_settling": ims.metrics["settling_step"],
             "baseline": "robust",
             "baseline_settling": runs.get(study, "robust").metrics["settling_step"],
             "surrogate_settling": runs.get(study, *SURROGATE).metrics["settling_step"],
-            "warm_settling": warm.metrics["settling_step"],
-            "warm_status": warm.metrics["status"],
+            "warm_members": len(warm),
+            "warm_all_diverged": all(r.metrics["status"] == "diverged" for r in warm),
+            "warm_any_settled": any(r.metrics["settling_step"] is not None for r in warm),
             **imsmc_shape(ims),
         }
 
@@ -80,8 +82,12 @@ def judge_faster(d: Mapping[str, Any]) -> tuple[str, str]:
     """
     a, b = d["imsmc_settling"], d["baseline_settling"]
     text = f"Settling: IMSMC {fmt_settle(a)}, {d['baseline']} {fmt_settle(b)}."
-    if "warm_settling" in d:
-        text += f" (Warm-started IMSMC: {fmt_settle(d['warm_settling'])}, status {d['warm_status']}.)"
+    if "warm_members" in d:
+        text += (
+            f" (Warm-started IMSMC, {d['warm_members']} runs from jittered x(0): "
+            f"{'every' if d['warm_all_diverged'] else 'not every'} member diverged, "
+            f"{'some' if d['warm_any_settled'] else 'none'} settled.)"
+        )
     tie = chosen(d, TIE)
     text += tie_note({f"IMSMC and {d['baseline']} settle at the same step": (a, b)}, tie)
     met = a is not None and beats(a, b, tie)

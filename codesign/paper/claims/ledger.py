@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from codesign.ensemble import DEFAULT_JITTER, member_study
 from codesign.runner import ControllerRun, run_controller
 from codesign.study import Study, load_study
 from codesign.tables import jsonable, round_floats
@@ -150,13 +151,39 @@ class RunCache:
                 self._studies[key] = build_study(apply_overrides(self.table(name), todo), warn=False)
         return self._studies[key]
 
-    def get(self, study: str, controller: str, overrides: Sequence[str] = ()) -> ControllerRun:
-        key = (study, controller, tuple(overrides))
+    def get(self, study: str, controller: str, overrides: Sequence[str] = (), member: int = 0,
+            eps: float = DEFAULT_JITTER) -> ControllerRun:
+        """One run, simulated on first use; ``member > 0``: ensemble member ``member`` (x(0)
+        jittered by ``eps``, :func:`codesign.ensemble.member_study`; member 0 is the study's run)."""
+        key = (study, controller, tuple(overrides) + ((f"member={member} jitter={eps!r}",) if member else ()))
         if key not in self._runs:
+            todo = self.study(study, overrides)
             with warnings.catch_warnings(), np.errstate(all="ignore"):
                 warnings.simplefilter("ignore")  # case 2 lies outside ΔᵀΔ ≤ I on purpose
-                self._runs[key] = run_controller(self.study(study, overrides), controller)
+                self._runs[key] = run_controller(member_study(todo, eps, member) if member else todo, controller)
         return self._runs[key]
+
+    def members(self, study: str, controller: str, overrides: Sequence[str] = (), n: int = 10,
+                eps: float = DEFAULT_JITTER) -> list[ControllerRun]:
+        """An ensemble of ``n`` runs (:mod:`codesign.ensemble`), each simulated once.
+
+        Parameters
+        ----------
+        study, controller : str
+            The study and controller.
+        overrides : sequence of str, optional
+            ``--set`` strings of the runs.
+        n : int, optional
+            Members (member 0 is :meth:`get`'s run).
+        eps : float, optional
+            Relative jitter on x(0).
+
+        Returns
+        -------
+        list of ControllerRun
+            Members 0 … n−1.
+        """
+        return [self.get(study, controller, overrides, m, eps) for m in range(n)]
 
     def __len__(self) -> int:
         return len(self._runs)

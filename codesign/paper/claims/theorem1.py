@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from codesign.ensemble import DEFAULT_JITTER
 from codesign.paper.claims.common import (
     CASE1,
     CASE2,
@@ -25,6 +26,7 @@ from codesign.paper.claims.common import (
     TIE,
     TOL,
     WARM,
+    WARM_MEMBERS,
     beats,
     cases_of,
     chosen,
@@ -36,7 +38,7 @@ from codesign.paper.claims.common import (
 from codesign.paper.claims.ledger import RunCache, register_claim
 from codesign.runner import ControllerRun
 
-__all__ = ["judge_band", "judge_stability", "judge_source"]
+__all__ = ["judge_band", "judge_stability", "judge_stability_ensemble", "judge_source"]
 
 
 def _segments_in_band(sn: np.ndarray, omega: float, start: int, end: int) -> tuple[int | None, int]:
@@ -160,39 +162,37 @@ def _surfaces_used(run: ControllerRun) -> np.ndarray:
     return np.unique(G, axis=0)
 
 
+def _stability_of(run: ControllerRun, model: Any) -> dict[str, Any]:
+    """One run's surfaces: how many distinct G(k+1), how many Schur stable, how many certified."""
+    from codesign.surface import certify_surface, sliding_dynamics
+
+    nu, n1 = model.nu, model.nx - model.nu
+    Gs = _surfaces_used(run)
+    rho = [float(np.abs(np.linalg.eigvals(sliding_dynamics(model, g.reshape(nu, n1, order="F")))).max()) for g in Gs]
+    pick = Gs if len(Gs) <= MAX_CERTIFY else Gs[np.linspace(0, len(Gs) - 1, MAX_CERTIFY).astype(int)]
+    cert = 0
+    for g in pick:
+        try:
+            certify_surface(model, g.reshape(nu, n1, order="F"))
+            cert += 1
+        except Exception:  # DesignError or a solver error: not certified either way
+            pass
+    return {
+        "distinct_G": len(Gs),
+        "all_zero": bool(len(Gs) == 1 and not Gs.any()),
+        "nominal_stable": int(sum(r < 1 for r in rho)),
+        "max_rho": max(rho) if rho else math.nan,
+        "certified": cert,
+        "certify_checked": len(pick),
+        "max_abs_G": float(np.abs(Gs).max()),
+        "status": run.metrics["status"],
+    }
+
+
 def _measure_stability(overrides: Sequence[str]) -> Callable[[RunCache], dict[str, Any]]:
     def measure(runs: RunCache) -> dict[str, Any]:
-        from codesign.surface import certify_surface, sliding_dynamics
-
-        out: dict[str, Any] = {}
-        for case in (CASE1, CASE2):
-            run = runs.get(case, "imsmc", overrides)
-            model = runs.study(case).plant.nominal()
-            nu, n1 = model.nu, model.nx - model.nu
-            Gs = _surfaces_used(run)
-            rho = [
-                float(np.abs(np.linalg.eigvals(sliding_dynamics(model, g.reshape(nu, n1, order="F")))).max())
-                for g in Gs
-            ]
-            pick = Gs if len(Gs) <= MAX_CERTIFY else Gs[np.linspace(0, len(Gs) - 1, MAX_CERTIFY).astype(int)]
-            cert = 0
-            for g in pick:
-                try:
-                    certify_surface(model, g.reshape(nu, n1, order="F"))
-                    cert += 1
-                except Exception:  # DesignError or a solver error: not certified either way
-                    pass
-            out[case] = {
-                "distinct_G": len(Gs),
-                "all_zero": bool(len(Gs) == 1 and not Gs.any()),
-                "nominal_stable": int(sum(r < 1 for r in rho)),
-                "max_rho": max(rho) if rho else math.nan,
-                "certified": cert,
-                "certify_checked": len(pick),
-                "max_abs_G": float(np.abs(Gs).max()),
-                "status": run.metrics["status"],
-            }
-        return out
+        return {case: _stability_of(runs.get(case, "imsmc", overrides), runs.study(case).plant.nominal())
+                for case in (CASE1, CASE2)}
 
     return measure
 
@@ -245,19 +245,77 @@ def _measure_c12(runs: RunCache) -> dict[str, Any]:
     return _measure_stability(())(runs)
 
 
+def _ensemble_text(c: Mapping[str, Any]) -> str:
+    return f"{c['members']} runs from x(0) jittered by {c['jitter']:g} (relative, seeded; member 0 unjittered)"
+
+
+def judge_stability_ensemble(d: Mapping[str, Any]) -> tuple[str, str]:
+    """C13: no member of a chaotic ensemble used a G(k+1) that is not Schur stable or not certified.
+
+    The claim is universal ("any solution of UBS-21"): one member that used such a G is a
+    counterexample. Only outcomes the whole ensemble shares are measured (a counterexample in
+    some member, every member diverged), never one member's magnitudes (chaotic).
+
+    Parameters
+    ----------
+    d : mapping
+        The claim's measurement: per case ``members``, ``jitter``, ``all_diverged``,
+        ``any_unstable_G``, ``any_uncertified_G``, ``all_zero``.
+
+    Returns
+    -------
+    (str, str)
+        Verdict and evidence.
+    """
+    parts, bad, trivial = [], False, True
+    for case, c in cases_of(d).items():
+        bad |= c["any_unstable_G"] or c["any_uncertified_G"]
+        trivial &= c["all_zero"]
+        parts.append(
+            f"{case}: {_ensemble_text(c)}: {'every' if c['all_diverged'] else 'not every'} member diverged; "
+            f"{'some' if c['any_unstable_G'] else 'no'} member used a G(k+1) whose nominal A_g is not Schur stable, "
+            f"{'some' if c['any_uncertified_G'] else 'no'} member one that Lemma 1 does not certify."
+        )
+    text = " ".join(parts) + (
+        " The loop is chaotic: max |G|, the spectral radius and the divergence step differ by orders of magnitude "
+        "between members and between machines, and are not recorded (`codesign run example1-case1 --set "
+        "imsmc.init=\"warm\" --ensemble 10` lists them per member)."
+    )
+    if bad:
+        return FAILS, text
+    if trivial:
+        return OTHER, f"{text} The only surface is G ≡ 0: nothing co-designed is being certified."
+    return HOLDS, text
+
+
 @register_claim(
     "C13",
     "Theorem 1 (2) for any solution of UBS-21 (here: a warm-started solver).",
     "Sec. III, Theorem 1 (2) and its proof",
-    "As C12, with imsmc.init = warm (the same UBS-21, solved from the previous step's solution). The proof's "
-        "R̂1 = X1 L Lᵀ X1ᵀ has rank ≤ 1 < n1 = 2, so it is not the positive-definite R1 Lemma 1 needs: the theorem "
-        "gives no guarantee to fall back on, and the measurement decides.",
+    "As C12, with imsmc.init = warm (the same UBS-21, solved from the previous step's solution), on an ensemble "
+        f"of {WARM_MEMBERS} runs per case from x(0) jittered by {DEFAULT_JITTER:g} (codesign.ensemble: the warm loop "
+        "is chaotic, one run is one sample): does-not-hold if some member used a G(k+1) that is not Schur stable or "
+        "that Lemma 1 does not certify (a counterexample to \"any solution\"). The proof's R̂1 = X1 L Lᵀ X1ᵀ has "
+        "rank ≤ 1 < n1 = 2, so it is not the positive-definite R1 Lemma 1 needs: the theorem gives no guarantee to "
+        "fall back on, and the measurement decides.",
     CMD.format("C13") + "; codesign settling",
-    judge=judge_stability,
+    judge=judge_stability_ensemble,
     family=True,
 )
 def _measure_c13(runs: RunCache) -> dict[str, Any]:
-    return _measure_stability(WARM[1])(runs)
+    out: dict[str, Any] = {}
+    for case in (CASE1, CASE2):
+        model = runs.study(case).plant.nominal()
+        each = [_stability_of(r, model) for r in runs.members(case, *WARM, n=WARM_MEMBERS)]
+        out[case] = {
+            "members": len(each),
+            "jitter": DEFAULT_JITTER,
+            "all_diverged": all(e["status"] == "diverged" for e in each),
+            "any_unstable_G": any(e["nominal_stable"] < e["distinct_G"] for e in each),
+            "any_uncertified_G": any(e["certified"] < e["certify_checked"] for e in each),
+            "all_zero": all(e["all_zero"] for e in each),
+        }
+    return out
 
 
 def judge_source(d: Mapping[str, Any]) -> tuple[str, str]:
