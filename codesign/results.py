@@ -75,7 +75,7 @@ def trajectory_csv(run: ControllerRun, output: np.ndarray | None = None) -> tupl
             row += [""] * (2 * nu)
         if y is not None:
             row += [csv_cell(v) for v in y[k]]
-        row += [csv_cell(tr.extra[c][k]) if k < K else "" for c in extra]
+        row += [csv_cell(tr.extra[c][k], c) if k < K else "" for c in extra]
         buf.write(",".join(row) + "\n")
     timing_text = None
     if timing:

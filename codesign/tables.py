@@ -2,7 +2,9 @@
 
 CSV cells are the same bytes on every machine: floats to :data:`SIGNIFICANT_DIGITS`
 significant digits, magnitudes below :data:`ZERO_BELOW` as ``0`` (:func:`format_float`; JSON
-files round their floats the same way, :func:`round_floats`), an empty cell for ``None``.
+files round their floats the same way, :func:`round_floats`), an empty cell for ``None``; the
+columns of :data:`CARRIED_ERROR`, which carry fewer digits (a condition number, a stationarity
+residual), to the digits they carry less :data:`MARGIN` (:func:`carried_digits`).
 Markdown cells take a format spec and a word for ``None``. JSON values are plain Python:
 arrays and NumPy scalars become lists and numbers, dataclasses dicts, and (with
 ``finite=True``) a non-finite float becomes ``None`` (strict JSON).
@@ -20,7 +22,8 @@ from typing import Any
 import numpy as np
 
 __all__ = [
-    "SIGNIFICANT_DIGITS", "ZERO_BELOW", "csv_cell", "csv_text", "format_float", "jsonable", "md_cell", "round_floats",
+    "SIGNIFICANT_DIGITS", "ZERO_BELOW", "MARGIN", "CARRIED_ERROR", "carried_digits", "csv_cell", "csv_text",
+    "format_float", "jsonable", "md_cell", "round_floats",
 ]
 
 #: BLAS, LAPACK and the NLP solvers' last-bit differences reach ~1e-13 relative after a few
@@ -55,6 +58,34 @@ def format_float(v: float, digits: int = SIGNIFICANT_DIGITS, zero_below: float =
     return repr(v) if math.isfinite(v) and not math.isfinite(float(text)) else text
 
 
+#: digits kept in hand between what a value carries and what is written (10 of the ~13 that survive)
+MARGIN = 3
+_EPS = float(np.finfo(float).eps)
+#: columns whose values carry fewer digits than the others, by their relative error at value ``v``:
+#: a condition number σmax/σmin (imsmc's ``jac_cond``) is off by ~eps·cond, since σmin's absolute
+#: error is ~eps·σmax; a stationarity residual at a solution (imsmc's ``opt``, the projected
+#: gradient) is round-off of absolute size ~eps, so its relative error is ~eps/v
+CARRIED_ERROR = {"jac_cond": lambda v: _EPS * abs(v), "opt": lambda v: _EPS / abs(v)}
+
+
+def carried_digits(rel_err: float) -> int:
+    """Significant digits worth writing for a value of relative error ``rel_err``.
+
+    Parameters
+    ----------
+    rel_err : float
+        The value's relative error (round-off model).
+
+    Returns
+    -------
+    int
+        ``⌊−log10(rel_err)⌋ − MARGIN``, clipped to ``[1, SIGNIFICANT_DIGITS]``.
+    """
+    if not (math.isfinite(rel_err) and rel_err > 0):
+        return SIGNIFICANT_DIGITS if rel_err == 0 else 1
+    return int(min(SIGNIFICANT_DIGITS, max(1, math.floor(-math.log10(rel_err)) - MARGIN)))
+
+
 def round_floats(value: Any, digits: int = SIGNIFICANT_DIGITS) -> Any:
     """``value`` with every float rounded as :func:`format_float` writes it (for JSON files).
 
@@ -81,13 +112,16 @@ def round_floats(value: Any, digits: int = SIGNIFICANT_DIGITS) -> Any:
     return value
 
 
-def csv_cell(v: Any) -> str:
-    """One CSV cell: a float (NumPy floats included) by :func:`format_float`, ``""`` for ``None``.
+def csv_cell(v: Any, column: str | None = None) -> str:
+    """One CSV cell: a float (NumPy floats included) by :func:`format_float`, ``""`` for ``None``;
+    a float of a :data:`CARRIED_ERROR` column to the digits it carries (:func:`carried_digits`).
 
     Parameters
     ----------
     v : Any
         The value.
+    column : str, optional
+        The column's name.
 
     Returns
     -------
@@ -97,6 +131,9 @@ def csv_cell(v: Any) -> str:
     if v is None:
         return ""
     if isinstance(v, float | np.floating):
+        model = CARRIED_ERROR.get(column or "")
+        if model is not None and math.isfinite(v) and v != 0:
+            return format_float(v, carried_digits(model(float(v))))
         return format_float(v)
     return str(v)
 
@@ -120,7 +157,7 @@ def csv_text(rows: Iterable[Mapping[str, Any]], columns: Sequence[str]) -> str:
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(columns)
     for r in rows:
-        w.writerow([csv_cell(r.get(c)) for c in columns])
+        w.writerow([csv_cell(r.get(c), c) for c in columns])
     return buf.getvalue()
 
 

@@ -278,8 +278,8 @@ def judge_stability_ensemble(d: Mapping[str, Any]) -> tuple[str, str]:
         )
     text = " ".join(parts) + (
         " The loop is chaotic: max |G|, the spectral radius and the divergence step differ by orders of magnitude "
-        "between members and between machines, and are not recorded (`codesign run example1-case1 --set "
-        "imsmc.init=\"warm\" --ensemble 10` lists them per member)."
+        "between members and between machines, and are not recorded (`codesign run example1-case1 --controllers "
+        "imsmc --set imsmc.init='warm' --ensemble 10` lists them per member)."
     )
     if bad:
         return FAILS, text
