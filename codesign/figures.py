@@ -34,6 +34,7 @@ import numpy as np  # noqa: E402
 from codesign.plant import DisturbanceWindow  # noqa: E402
 from codesign.runner import ControllerRun  # noqa: E402
 from codesign.styles import FOCUS, LABELS, controller_kind, label_for, styles_for  # noqa: E402
+from codesign.tables import as_written  # noqa: E402
 
 __all__ = [
     "plot_panels", "plot_subfigures", "draw_panel", "run_columns", "shade_windows", "save",
@@ -64,7 +65,8 @@ def run_columns(run: ControllerRun | Columns, output: np.ndarray | None = None) 
     Parameters
     ----------
     run
-        A :class:`ControllerRun`, or columns already (returned as they are).
+        A :class:`ControllerRun` (its values as the CSV writes them, :func:`codesign.tables.as_written`),
+        or columns already (returned as they are).
     output
         ``C`` of ``y = C x``, to add ``y1 …`` to a run.
 
@@ -84,7 +86,7 @@ def run_columns(run: ControllerRun | Columns, output: np.ndarray | None = None) 
     if output is not None:
         y = tr.x @ output.T
         cols |= {f"y{i + 1}": y[:, i] for i in range(y.shape[1])}
-    return cols
+    return {k: as_written(v) for k, v in cols.items()}  # the CSV's values: the same figure on any machine
 
 
 def shade_windows(ax: plt.Axes, windows: Sequence[DisturbanceWindow]) -> None:

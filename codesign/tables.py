@@ -22,8 +22,8 @@ from typing import Any
 import numpy as np
 
 __all__ = [
-    "SIGNIFICANT_DIGITS", "ZERO_BELOW", "MARGIN", "CARRIED_ERROR", "carried_digits", "csv_cell", "csv_text",
-    "format_float", "jsonable", "md_cell", "round_floats",
+    "SIGNIFICANT_DIGITS", "ZERO_BELOW", "MARGIN", "CARRIED_ERROR", "as_written", "carried_digits", "csv_cell",
+    "csv_text", "format_float", "jsonable", "md_cell", "round_floats",
 ]
 
 #: BLAS, LAPACK and the NLP solvers' last-bit differences reach ~1e-13 relative after a few
@@ -110,6 +110,24 @@ def round_floats(value: Any, digits: int = SIGNIFICANT_DIGITS) -> Any:
     if isinstance(value, list | tuple):
         return [round_floats(v, digits) for v in value]
     return value
+
+
+def as_written(values: Any) -> np.ndarray:
+    """Values as the CSV writes them (:func:`format_float`), e.g. for a figure drawn from a run
+    to be the figure drawn from its CSV, the same on every machine.
+
+    Parameters
+    ----------
+    values : array_like
+        Floats.
+
+    Returns
+    -------
+    ndarray
+        ``float(format_float(v))`` for each value, same shape.
+    """
+    a = np.asarray(values, dtype=float)
+    return np.array([float(format_float(v)) for v in a.ravel()]).reshape(a.shape)
 
 
 def csv_cell(v: Any, column: str | None = None) -> str:

@@ -3,12 +3,15 @@ byte for byte (every trajectory CSV, ``summary.csv`` and ``claims.json``).
 
 The reference is whatever is committed (regenerate it with ``codesign reproduce`` when a
 change of numbers is intended). Timing CSVs and ``provenance.json`` hold times, paths and the
-git revision, and are not compared.
+git revision; they are not committed (.gitignore) and not compared.
 
-Floats are written to 10 significant digits (``codesign.tables.format_float``), which absorbs
-the last-bit differences between CPUs (BLAS kernels picked by CPU), so the comparison is exact
-on every machine. A loop whose outcome is chaotic (a diverging warm start) must not be in the
-committed set as single numbers: it is reported as an ensemble distribution instead.
+What makes the bytes the same on another machine: floats to 10 significant digits
+(``codesign.tables.format_float``; ``jac_cond`` and ``opt`` to the digits they carry,
+``carried_digits``), which absorbs the last-bit differences of the BLAS kernels a CPU picks;
+the chaotic warm-started runs enter ``claims.json`` only as ensemble outcomes (all members
+diverged, some member used an unstable G), never as one run's magnitudes. The kernel
+dependence itself is tested in ``tests/test_machine_independence.py``; a value within its
+round-off of a rounding boundary can still flip a last digit (docs/claims.md, README).
 """
 
 from __future__ import annotations
