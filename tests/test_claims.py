@@ -101,6 +101,22 @@ def test_judge_stability(d: dict, verdict: str) -> None:
     assert C.judge_stability(d)[0] == verdict
 
 
+def _ens(unstable: bool = False, uncertified: bool = False, zero: bool = False) -> dict:
+    case = {"members": 10, "jitter": 1e-12, "all_diverged": True, "any_unstable_G": unstable,
+            "any_uncertified_G": uncertified, "all_zero": zero}
+    return {"c1": case, "c2": {**case, "any_unstable_G": False, "any_uncertified_G": False}}
+
+
+@pytest.mark.parametrize(
+    "d,verdict",
+    [(_ens(True, True), FAILS), (_ens(True), FAILS), (_ens(uncertified=True), FAILS), (_ens(), HOLDS),
+     (_ens(zero=True), OTHER)],
+)
+def test_judge_stability_ensemble_one_counterexample_refutes(d: dict, verdict: str) -> None:
+    v, text = C.judge_stability_ensemble(d)
+    assert v == verdict and "10 runs" in text and "not recorded" in text
+
+
 def test_judges_of_single_comparisons_reach_their_verdicts() -> None:
     lmi = {
         "G_scs": [0.07284, 0.45616],

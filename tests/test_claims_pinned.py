@@ -2,8 +2,9 @@
 ``codesign claims --sensitivity``; its readings, its free choices that flip a verdict, and a small
 ``--family`` run. A changed verdict or number fails here: change the pin only with the reason.
 
-Warm-started runs (C2/C3's warm settling, C13's G) are chaotic across machines (issue 18) and
-are pinned by verdict only; every other number comes from a zero-start, deterministic run."""
+Warm-started runs are chaotic across machines (issue 18): C2/C3's warm note and C13 record only
+the outcomes of a 10-member ensemble that every member shares or some member shows (docs/claims.md,
+"Chaotic runs"), pinned here; every other number comes from a zero-start, deterministic run."""
 
 from __future__ import annotations
 
@@ -77,6 +78,13 @@ def test_the_numbers_behind_the_verdicts_are_pinned(ledger) -> None:
     assert c11["example1-case2"]["exits_before_burst"] == 1
     c12 = ledger["C12"]["measured"]["example1-case1"]
     assert c12["distinct_G"] == 1 and c12["all_zero"] and c12["max_rho"] == pytest.approx(0.229, rel=2e-3)
+    for case in ("example1-case1", "example1-case2"):  # the ensemble outcomes C13's verdict rests on
+        c13 = ledger["C13"]["measured"][case]
+        assert c13["members"] == 10 and c13["all_diverged"] and c13["any_unstable_G"] and c13["any_uncertified_G"]
+        assert not {"max_abs_G", "max_rho", "distinct_G"} & set(c13)  # chaotic magnitudes left out on purpose
+    for cid in ("C2", "C3"):
+        m = ledger[cid]["measured"]
+        assert m["warm_members"] == 10 and m["warm_all_diverged"] and not m["warm_any_settled"]
     c14 = ledger["C14"]["measured"]
     assert [c14["case1"][k] for k in ("imsmc", "robust", "robust_mu0", "robust_mu0_G0")] == [10, 29, 10, 10]
 

@@ -67,3 +67,33 @@ def test_jsonable() -> None:
     assert strict["1"][2] is None and strict["1"][3] == [None]
     json.dumps(strict, allow_nan=False)
     assert type(strict["1"][1]) is int and type(strict["d"]["b"][0]) is bool
+
+
+def test_carried_digits_of_a_condition_number_leave_a_margin_over_its_round_off() -> None:
+    """The error model of ``jac_cond`` (eps·cond) checked against perturbed SVDs: the digits
+    written stay at least 100 times coarser than the error a last-bit perturbation causes."""
+    from codesign.diagnostics import singular_summary
+    from codesign.tables import CARRIED_ERROR, carried_digits
+
+    rng = np.random.default_rng(0)
+    for kappa in (1e3, 1e6, 1e9):
+        U, _ = np.linalg.qr(rng.standard_normal((4, 4)))
+        V, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+        J = U[:, :3] @ np.diag([1.0, 1.0 / np.sqrt(kappa), 1.0 / kappa]) @ V.T
+        ref = singular_summary(J)[1]
+        errs = [abs(singular_summary(J * (1 + 2e-16 * rng.standard_normal(J.shape)))[1] / ref - 1) for _ in range(50)]
+        digits = carried_digits(CARRIED_ERROR["jac_cond"](ref))
+        assert 1 <= digits < 10 and max(errs) < 10.0 ** (-digits - 2), (kappa, digits, max(errs))
+
+
+def test_carried_columns_and_values_as_written() -> None:
+    from codesign.tables import as_written, carried_digits
+
+    assert carried_digits(1e-20) == 10 and carried_digits(1e-7) == 4 and carried_digits(0.5) == 1
+    assert csv_cell(442229008.7, "jac_cond") == "4.422e+08" and csv_cell(442229008.7) == "442229008.7"
+    assert csv_cell(1.162322154e-11, "opt") == "1e-11" and csv_cell(1.28854389e-11, "opt") == "1e-11"
+    assert csv_cell(math.inf, "jac_cond") == "inf" and csv_cell(0.0, "opt") == "0"
+    a = np.array([[1 / 3, 2e-13], [math.nan, 5.123456789012]])
+    w = as_written(a)
+    assert w.shape == a.shape and w[0, 1] == 0.0 and math.isnan(w[1, 0])
+    assert [csv_cell(v) for v in w.ravel()] == [csv_cell(v) for v in a.ravel()]
