@@ -28,7 +28,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from codesign.errors import ConfigError
-from codesign.params import nonnegative, param, positive
+from codesign.params import nonnegative, param, parse_params, positive
 from codesign.plant import DisturbanceWindow
 
 __all__ = ["ClosedLoopRun", "MetricSettings", "MetricsConfig", "compute_metrics", "settled_from"]
@@ -64,15 +64,13 @@ class MetricSettings:
         The disturbance windows of the run's plant; kept sorted by start.
     """
 
-    tol: float = 0.05
-    Omega: float = 0.05
+    tol: float = MetricsConfig.tol
+    Omega: float = MetricsConfig.Omega
     windows: tuple[DisturbanceWindow, ...] = ()
 
     def __post_init__(self) -> None:
-        for name, check in (("tol", positive), ("Omega", nonnegative)):
-            value = getattr(self, name)
-            if (problem := check(value)) is not None:
-                raise ConfigError(f"metrics.{name}", f"{problem}, got {value!r}")
+        # the [metrics] table's own checks, so the two cannot disagree
+        parse_params(MetricsConfig, {"tol": self.tol, "Omega": self.Omega}, prefix="metrics")
         windows = tuple(self.windows)
         if not all(isinstance(w, DisturbanceWindow) for w in windows):
             raise ConfigError("disturbance", "expected DisturbanceWindow entries for the metrics")
