@@ -59,14 +59,14 @@ def test_unconstrained_mpc_is_the_riccati_gain(terminal: str, H: int) -> None:
         np.testing.assert_allclose(u, -K @ x, rtol=1e-6, atol=1e-7)
 
 
-def _independent_qp(A, B, Q, R, Pf, H, x0, lo, hi) -> float:  # noqa: ANN001
+def _independent_qp(A, B, Q, R, Pf, H, x0, lo, hi) -> np.ndarray:  # noqa: ANN001
     X = cp.Variable((A.shape[0], H + 1))
     U = cp.Variable((B.shape[1], H))
     cost = sum(cp.quad_form(X[:, i], Q) + cp.quad_form(U[:, i], R) for i in range(H)) + cp.quad_form(X[:, H], Pf)
     cons = [X[:, 0] == x0] + [X[:, i + 1] == A @ X[:, i] + B @ U[:, i] for i in range(H)]
     cons += [U >= lo, U <= hi]  # noqa: SIM300
     cp.Problem(cp.Minimize(cost), cons).solve(solver=cp.CLARABEL)
-    return float(U.value[0, 0])
+    return U.value.ravel(order="F")  # the whole plan u(0), …, u(H−1), as the condensed QP stacks it
 
 
 @pytest.mark.parametrize("qpsol", ["osqp", "qpoases"])
@@ -77,7 +77,9 @@ def test_bounded_step_against_an_independent_qp(qpsol: str) -> None:
     for x in (PAPER_X0, np.array([2.0, -1.0, 4.0]), np.array([0.1, 0.0, -0.05])):
         want = _independent_qp(model.A, model.B, ctrl.Q, ctrl.R, ctrl.Pf, 8, x, -3.0, 2.0)
         got = ctrl.step(0, x).u[0]
-        assert got == pytest.approx(want, abs=1e-5)
+        # the whole plan, not only u(0): the final clip alone would make a QP without bounds pass
+        np.testing.assert_allclose(ctrl._plan, want, atol=1e-5)
+        assert got == pytest.approx(want[0], abs=1e-5)
         assert -3.0 <= got <= 2.0
 
 
@@ -88,9 +90,32 @@ def test_mpc_respects_bounds_and_is_warm_started_in_closed_loop() -> None:
     assert tr.status == "ok" and np.abs(tr.u).max() <= 5.0 + 1e-12
     assert np.abs(tr.u).max() == pytest.approx(5.0)  # the bound is active at the start
     assert all(ok == 1 for ok in tr.extra["qp_ok"]) and tr.summary["qp_failures"] == 0
-    # warm start: once the plan is settled OSQP needs fewer iterations than from a cold start
-    cold = make_controller("mpc", {"u_min": -5.0, "u_max": 5.0, "G": "paper"}, plant.nominal())
-    assert tr.extra["qp_iter"][40] <= cold.step(0, tr.x[40]).extra["qp_iter"]
+    assert all(n is None for n in tr.extra["qp_iter"])  # CasADi's osqp plugin counts no iterations
+
+
+def test_mpc_warm_starts_from_the_shifted_plan() -> None:
+    """Each QP after the first starts at the previous plan shifted by one step (primal and dual)."""
+    plant = paper_plant()
+    ctrl = make_controller("mpc", {"u_min": -5.0, "u_max": 5.0, "G": "paper"}, plant.nominal())
+    calls = []
+    solver = ctrl.solver
+
+    def spy(**kw):  # noqa: ANN003, ANN202
+        calls.append({k: np.asarray(v, dtype=float).ravel() for k, v in kw.items() if k in ("x0", "lam_x0")})
+        return solver(**kw)
+
+    ctrl.solver = spy
+    ctrl.solver.stats = solver.stats
+    x, plans, lams = PAPER_X0, [], []
+    for _ in range(3):
+        x = plant.A_true @ x + plant.B @ ctrl.step(0, x).u
+        plans.append(ctrl._plan.copy())
+        lams.append(ctrl._lam.copy())
+    nu = plant.nu
+    assert calls[0] == {}
+    for k in (1, 2):
+        np.testing.assert_array_equal(calls[k]["x0"], np.concatenate([plans[k - 1][nu:], plans[k - 1][-nu:]]))
+        np.testing.assert_array_equal(calls[k]["lam_x0"], np.concatenate([lams[k - 1][nu:], lams[k - 1][-nu:]]))
 
 
 def _model(A: np.ndarray, B: np.ndarray) -> NominalModel:

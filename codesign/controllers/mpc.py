@@ -211,7 +211,9 @@ class MPC:
             self._plan = self._lam = None
             u = np.clip(np.linalg.solve(self.Hess, -g)[: self.nu], self.lo, self.hi)
         u = np.clip(u, self.lo, self.hi)  # solver tolerance must not leave the bounds
-        extra = {"qp_ok": int(ok), "qp_iter": int(stats.get("iter_count", 0) or 0), "qp_us": us}
+        iters = int(stats.get("iter_count", -1))
+        # CasADi's osqp plugin reports no count (-1): an empty cell, not a number of iterations
+        extra = {"qp_ok": int(ok), "qp_iter": iters if iters >= 0 else None, "qp_us": us}
         return StepOutput(u=u, s=self.Gbar @ x, extra=extra)
 
     def params(self) -> dict[str, Any]:
