@@ -70,10 +70,9 @@ def test_opt_matches_finite_differences(warm, solver: str) -> None:
         obj = sub.functions["objective"]
         fd = _fd_grad(lambda v, obj=obj, p=p: float(obj(v, p)), res.v)
         scale = max(1.0, float(np.abs(fd).max()))
-        assert res.opt == pytest.approx(float(np.abs(fd).max()), abs=1e-4 * scale)
-        if abs(res.opt - float(np.abs(fd).max())) < 1e-3 * res.opt:
-            assert res.success == stationary(float(np.abs(fd).max()), res.f, 1e-6 if solver in (
-                "ipopt", "sqpmethod") else 1e-10)
+        assert res.opt == pytest.approx(float(np.abs(fd).max()), rel=1e-3, abs=1e-9 * scale)
+        assert res.success == stationary(float(np.abs(fd).max()), res.f, 1e-6 if solver in (
+            "ipopt", "sqpmethod") else 1e-10)
         checked += 1
     assert checked >= 5
 
@@ -127,7 +126,9 @@ def test_reject_opt_rejects_fixed_budget_steps_only() -> None:
     rejected = np.array(["rejected_opt" in s for s in tr.extra["status"]])
     assert tr.summary["rejected_steps"] == rejected.sum()
     # every step whose last solve was not stationary is rejected; stationary ones are not
-    assert rejected.sum() > 0
+    # (the default gtol is 1e-10 and max(1, f) ≥ 1: opt ≤ 1e-10 is stationary, the rejected are far off)
+    assert rejected.sum() > 0 and (~rejected).sum() > 0
+    assert (opt[~rejected] <= 1e-10).all() and (opt[rejected] > 1e-6).all()
     assert all(s.startswith("full:rejected") or s.startswith("L:rejected") or s.startswith(
         "LG:rejected") for s in np.array(tr.extra["status"])[rejected])
     assert np.isfinite(opt).all()

@@ -242,11 +242,13 @@ def test_soft_input_limit_is_the_gauss_newton_penalty_for_every_solver() -> None
         assert np.array_equal(np.asarray(f_h(v, p)), np.asarray(f_s(v, p)))
     plant = paper_plant()
     runs = []
-    for fp in ({"u_max": 40.0}, {"u_max": 40.0, "kind": "soft", "weight": 1e6}):
-        ctrl = make_controller("imsmc", {"formulation": "input-limited", "formulation_params": fp},
-                               plant.nominal())
+    # u_max = 20 binds (the unlimited law peaks at |u| = 25.07), so the limit shapes both loops
+    for fp in ({"u_max": 20.0}, {"u_max": 20.0, "kind": "soft", "weight": 1e6}, None):
+        params = {"formulation": "input-limited", "formulation_params": fp} if fp else {}
+        ctrl = make_controller("imsmc", params, plant.nominal())
         runs.append(simulate(plant, ctrl, PAPER_X0, 60))
     np.testing.assert_array_equal(runs[0].x, runs[1].x)
+    assert np.abs(runs[0].x - runs[2].x).max() > 1e-3  # the limit is active, not a no-op
     ctrl = make_controller("imsmc", {"formulation": "input-limited", "solver": "ipopt",
                                      "formulation_params": {"kind": "soft", "weight": 1e2}}, plant.nominal())
     assert ctrl.params()["solver_handling"]["full"] == {"least-squares": "native"}

@@ -286,12 +286,6 @@ def test_processes_match_serial_and_a_killed_worker_blames_one_run(tmp_path: Pat
 
 
 def test_compiled_engine_contract(monkeypatch) -> None:  # noqa: ANN001
-    if (
-        "codesign.sweep.compiled_engine" not in sys.modules
-        and ex.importlib.util.find_spec("codesign.sweep.compiled_engine") is None
-    ):
-        with pytest.raises(CodesignError, match="the compiled engine is not available"):
-            ex.check_engine("compiled")
     fake = types.ModuleType("codesign.sweep.compiled_engine")
     fake.__spec__ = ModuleSpec("codesign.sweep.compiled_engine", None)
     fake.run_batch = lambda base, configs, python=None: [

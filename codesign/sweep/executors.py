@@ -17,7 +17,6 @@ Engines: ``python`` builds each run with :func:`codesign.study.build_study` and
 
 from __future__ import annotations
 
-import importlib.util
 import io
 import multiprocessing
 import os
@@ -128,11 +127,6 @@ def check_engine(engine: str) -> None:
     """Fail before any run when the engine cannot be used."""
     if engine not in ENGINES:
         raise CodesignError(f"--engine: expected one of {', '.join(ENGINES)}, got {engine!r}")
-    if engine == "compiled" and importlib.util.find_spec("codesign.sweep.compiled_engine") is None:
-        raise CodesignError(
-            "--engine compiled: the compiled engine is not available "
-            "(no codesign.sweep.compiled_engine module)"
-        )
 
 
 def run_chunk(
