@@ -239,10 +239,11 @@ def bench_mc(study: Any, runs: int) -> Timing:
 
 def bench_scaling(quick: bool, repeat: int) -> list[Timing]:
     """Per-step Gauss-Newton full solve against N (paper plant) and nx (random plants)."""
-    from codesign.compiled import UnrolledSolve, compile_function
+    from codesign.compiled import compile_function
     from codesign.plant import Plant
     from codesign.problem import FastFunction, build_problem
     from codesign.solvers import make_solver
+    from codesign.unrolled import UnrolledSolve
 
     Ns = (1, 2, 5) if quick else (1, 2, 5, 10, 20)
     nxs = (3, 5) if quick else (3, 5, 10, 20)

@@ -124,11 +124,12 @@ def _solve_all(pt: SuitePoint, solvers: Sequence[str], repeat: int, cache: dict,
     sub = pt.problem.subproblems[pt.subproblem]
     res: dict[str, Any] = {}
     for name in solvers:
+        # keyed by id(problem): the entry keeps the problem alive, so the id is never reused
         key = (id(pt.problem), pt.subproblem, name)
         if key not in cache:
-            cache[key] = (_CompiledSolver(sub, COMPILED[name], iters) if name in COMPILED
+            cache[key] = (pt.problem, _CompiledSolver(sub, COMPILED[name], iters) if name in COMPILED
                           else make_solver(name, sub, {}))
-        solver = cache[key]
+        solver = cache[key][1]
         r = solver.solve(pt.v0, pt.p)
         ns = []
         for _ in range(repeat):
@@ -139,8 +140,8 @@ def _solve_all(pt: SuitePoint, solvers: Sequence[str], repeat: int, cache: dict,
                      "opt": float(r.opt), "status": r.status}
     rkey = (id(pt.problem), pt.subproblem, "ref")
     if rkey not in cache:
-        cache[rkey] = make_solver("ipopt", sub, REF_OPTIONS)
-    ref = cache[rkey].solve(pt.v0, pt.p)
+        cache[rkey] = (pt.problem, make_solver("ipopt", sub, REF_OPTIONS))
+    ref = cache[rkey][1].solve(pt.v0, pt.p)
     finite = [(v["f"], n) for n, v in res.items() if math.isfinite(v["f"])]
     best = min(finite) if finite else (math.nan, "")
     if math.isfinite(ref.f) and not ref.f > best[0]:

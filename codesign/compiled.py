@@ -69,10 +69,8 @@ __all__ = [
     "COMPILED_SOLVERS",
     "CompiledImsmc",
     "CompiledRun",
-    "UnrolledSolve",
     "compile_function",
     "c_compiler",
-    "cache_dir",
     "disturbance_sequence",
 ]
 

@@ -31,7 +31,7 @@ import numpy as np
 
 from codesign.errors import ConfigError
 from codesign.limits import check
-from codesign.runner import ControllerRun, run_controller
+from codesign.runner import ControllerRun, build_controllers, run_controller
 from codesign.study import Study
 
 __all__ = [
@@ -207,12 +207,13 @@ def run_ensemble(
     n, eps = check_ensemble(n, eps)
     runs: dict[str, ControllerRun] = {}
     rows: list[dict[str, Any]] = []
+    built = build_controllers(study, controllers)  # once: each run resets its controller
     for name in controllers:
         if progress is not None:
             progress(f"{name} × {n} members")
         for m in range(n):
             with np.errstate(all="ignore"):
-                run = run_controller(member_study(study, eps, m), name)
+                run = run_controller(member_study(study, eps, m), name, built[name])
             if m == 0:
                 runs[name] = run
             rows.append(member_row(name, m, run))

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
 from codesign.context import SymbolicContext
 from codesign.params import parse_params
@@ -34,7 +34,6 @@ from codesign.spec import ProblemSpec
 __all__ = [
     "ENTRY_POINT_GROUP",
     "FORMULATIONS",
-    "Formulation",
     "FormulationSpec",
     "NoParams",
     "available_formulations",
@@ -50,15 +49,6 @@ PARAMS_FIELD = "imsmc.formulation_params"
 @dataclass(frozen=True)
 class NoParams:
     """The parameters of a formulation that has none."""
-
-
-@runtime_checkable
-class Formulation(Protocol):
-    name: str
-    config: type
-    description: str
-
-    def build(self, ctx: SymbolicContext) -> ProblemSpec: ...
 
 
 @dataclass(frozen=True)

@@ -71,10 +71,9 @@ from codesign.controllers.robust import robust_input
 from codesign.errors import ConfigError
 from codesign.params import nonnegative, one_of, open_unit, param, positive
 from codesign.plant import NominalModel
-from codesign.reaching import sgn
 from codesign.surface import gbar, resolve_surface
 
-__all__ = ["AdaptiveConfig", "AdaptiveSMC", "READINGS", "adapt_gains", "adaptive_target"]
+__all__ = ["AdaptiveConfig", "AdaptiveSMC", "READINGS", "adapt_gains"]
 
 #: where δ0 enters the adaptation (module docstring; docs/baselines.md)
 READINGS = ("rate", "leakage")
@@ -118,11 +117,6 @@ class AdaptiveConfig:
                 raise ConfigError(
                     f"{prefix}.{name}", f"expected <= gain_max ({self.gain_max}), got {value!r}"
                 )
-
-
-def adaptive_target(s: np.ndarray, Tk0: np.ndarray, Tk1: np.ndarray, q0: float) -> np.ndarray:
-    """The next sliding variable the reaching law (R) asks for."""
-    return s - Tk1 * s - Tk0 * np.abs(s) ** q0 * sgn(s)
 
 
 def adapt_gains(

@@ -173,7 +173,7 @@ class MPC:
         n = H * nu
         self.solver = ca.conic("mpc", config.qpsol, {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity(0, n)}, opts)
         self._h = ca.DM(self.Hess)
-        self._lbx, self._ubx = np.tile(self.lo, H), np.tile(self.hi, H)
+        self._lbx, self._ubx = ca.DM(np.tile(self.lo, H)), ca.DM(np.tile(self.hi, H))  # once, not per step
         self.G = resolve_surface(model, config.G, "mpc.G", solver=config.lmi_solver)
         self.Gbar = gbar(self.G, model.rf.T)
         self.nu = nu
@@ -197,7 +197,7 @@ class MPC:
     def step(self, k: int, x: np.ndarray) -> StepOutput:
         g = self.F @ x
         t0 = time.perf_counter()
-        sol = self.solver(h=self._h, g=ca.DM(g), lbx=ca.DM(self._lbx), ubx=ca.DM(self._ubx), **self._warm())
+        sol = self.solver(h=self._h, g=ca.DM(g), lbx=self._lbx, ubx=self._ubx, **self._warm())
         us = (time.perf_counter() - t0) * 1e6
         stats = self.solver.stats()
         ok = bool(stats.get("success", False))

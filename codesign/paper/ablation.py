@@ -22,7 +22,6 @@ the same metrics on the same cases and sweep, part of :data:`VARIANTS`.
 
 from __future__ import annotations
 
-import dataclasses
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -31,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from codesign.ensemble import law_extent  # re-exported: the ablation table's max |G|, max |L|
-from codesign.runner import ControllerRun, run_controller
+from codesign.runner import ControllerRun, build_controllers, run_controller
 from codesign.study import Study, load_study
 
 __all__ = [
@@ -243,7 +242,7 @@ def case_ensembles(
     (dict, list of dict)
         ``{(case, variant): ensemble summary}`` and one row per member.
     """
-    from codesign.ensemble import collapse_members, jitter_x0
+    from codesign.ensemble import collapse_members, member_study
 
     members: list[dict[str, Any]] = []
     for v in (v for v in variants if v.chaotic):
@@ -251,11 +250,11 @@ def case_ensembles(
             if progress:
                 progress(f"[{case}] {v.name} × {n} members")
             study = _study(case, v)
+            ctrl = build_controllers(study, [v.controller])[v.controller]  # once: each run resets it
             for m in range(n):
-                member = dataclasses.replace(study, x0=jitter_x0(study.x0, jitter, study.seed, m))
                 with warnings.catch_warnings(), np.errstate(all="ignore"):
                     warnings.simplefilter("ignore")
-                    cm = case_metrics(run_controller(member, v.controller))
+                    cm = case_metrics(run_controller(member_study(study, jitter, m), v.controller, ctrl))
                 members.append({"case": case, "variant": v.name, "member": m, "run_status": cm["status"], **cm})
     cells = collapse_members(members, ("case", "variant"), ENSEMBLE_KEYS)
     return {(c["case"], c["variant"]): c["ensemble"] for c in cells if "ensemble" in c}, members

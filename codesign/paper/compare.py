@@ -30,7 +30,6 @@ written atomically.
 from __future__ import annotations
 
 import copy
-import dataclasses
 import json
 import math
 import warnings
@@ -40,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from codesign.ensemble import DEFAULT_JITTER, check_ensemble, collapse_members, describe, jitter_x0
+from codesign.ensemble import DEFAULT_JITTER, check_ensemble, collapse_members, describe, member_study
 from codesign.errors import ConfigError, SolverError
 from codesign.study import parse_override
 from codesign.tables import csv_text, md_cell
@@ -179,7 +178,7 @@ def run_cell(cell: Mapping[str, Any]) -> dict[str, Any]:
             warnings.simplefilter("ignore")  # case 2's Δ = 2 lies outside ΔᵀΔ ≤ I on purpose
             study = load_study(cell["case"], [*cell["case_sets"], *cell["sets"]], warn=False)
             if member:
-                study = dataclasses.replace(study, x0=jitter_x0(study.x0, cell["jitter"], study.seed, member))
+                study = member_study(study, cell["jitter"], member)
             run = run_controller(study, cell["controller"])
     except SolverError as exc:
         return {**row, "refused": str(exc)}

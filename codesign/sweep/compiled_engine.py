@@ -12,7 +12,7 @@ import dataclasses
 import hashlib
 import json
 import warnings
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -24,7 +24,7 @@ from codesign.metrics import compute_metrics
 from codesign.params import parse_params
 from codesign.plant import DisturbanceWindow, Plant, as_matrix
 
-__all__ = ["run_batch", "configs_for"]
+__all__ = ["run_batch"]
 
 #: per process, per structural key: the built study and its compiled law (None: no compiled form)
 _CACHE: dict[str, tuple[Any, CompiledImsmc | None]] = {}
@@ -156,29 +156,3 @@ def run_batch(
                           "engine": "compiled"}
     return [r if r is not None else _failed(RuntimeError("not run")) for r in results]
 
-
-def configs_for(base: Mapping[str, Any], deltas: Sequence[float], x0s: Sequence[Sequence[float]],
-                controller: str = "imsmc") -> list[dict[str, Any]]:
-    """Run configs (the sweep's shape) for every Δ × x(0), e.g. for a Monte Carlo benchmark.
-
-    Parameters
-    ----------
-    base : mapping
-        The base study table (its ``name`` labels the configs).
-    deltas : sequence of float
-        Δ values.
-    x0s : sequence of sequence of float
-        Initial states.
-    controller : str
-        The controller of every config.
-
-    Returns
-    -------
-    list of dict
-        One config per Δ × x(0).
-    """
-    return [
-        {"study": base.get("name", "study"), "base": "", "controller": controller,
-         "delta": float(d), "x0": [float(v) for v in x0], "disturbance_scale": 1.0, "set": {}}
-        for d in deltas for x0 in x0s
-    ]

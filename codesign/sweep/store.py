@@ -45,10 +45,9 @@ from typing import Any
 from codesign.errors import CodesignError
 from codesign.sweep.grid import canonical_json
 
-__all__ = ["SweepStore", "open_readonly", "real_store_path", "store_uri", "STATUSES", "SCHEMA_VERSION", "utc_now"]
+__all__ = ["SweepStore", "open_readonly", "real_store_path", "store_uri", "SCHEMA_VERSION", "utc_now"]
 
 SCHEMA_VERSION = "1"
-STATUSES = ("ok", "diverged", "failed")
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
