@@ -11,6 +11,8 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import os
 import signal
 import sqlite3
@@ -90,7 +92,8 @@ def test_workers_killed_then_the_parent_killed_then_resume(tmp_path: Path) -> No
     try:
         _wait(lambda: _count(db) >= 20 and len(_workers(proc.pid)) >= 2, proc)
         for w in _workers(proc.pid):  # the workers die; the parent sees a broken pool
-            os.kill(w, signal.SIGKILL)
+            with contextlib.suppress(ProcessLookupError):  # a worker may exit between listing and kill
+                os.kill(w, signal.SIGKILL)
         after_workers = _count(db)
         _wait(lambda: _count(db) >= after_workers + 30, proc)  # it carries on
         os.killpg(proc.pid, signal.SIGKILL)  # now the parent and whatever is left
