@@ -376,7 +376,7 @@ def write_ensemble(folder: Any, rows: Sequence[Mapping[str, Any]], eps: float, s
     import json
     from pathlib import Path
 
-    from codesign.tables import round_floats
+    from codesign.results import write_metrics
 
     folder = Path(folder)
     (folder / "ensemble.csv").write_text(ensemble_csv(rows), encoding="utf-8", newline="\n")
@@ -384,4 +384,4 @@ def write_ensemble(folder: Any, rows: Sequence[Mapping[str, Any]], eps: float, s
     metrics = json.loads(path.read_text(encoding="utf-8"))
     for name, summary in summarize(rows).items():
         metrics[name]["ensemble"] = {**summary, "jitter": eps, "seed": seed}
-    path.write_text(json.dumps(round_floats(metrics), indent=2) + "\n", encoding="utf-8")
+    write_metrics(path, metrics)

@@ -42,6 +42,7 @@ __all__ = [
     "write_run",
     "provenance",
     "write_json",
+    "write_metrics",
     "write_text_atomic",
     "PACKAGES",
 ]
@@ -126,6 +127,19 @@ def provenance(seed: int | None = None, extra: Mapping[str, Any] | None = None) 
 
 def write_json(path: Path, data: Any) -> None:
     write_text_atomic(path, json.dumps(data, indent=2, sort_keys=False, allow_nan=True) + "\n")
+
+
+def write_metrics(path: Path, metrics: Mapping[str, Any]) -> None:
+    """``metrics.json``: its floats rounded as the CSVs write them (:func:`codesign.tables.round_floats`).
+
+    Parameters
+    ----------
+    path : Path
+        The file.
+    metrics : mapping
+        Per controller: parameters, plug-in modules, metrics.
+    """
+    write_json(path, round_floats(metrics))
 
 
 def write_text_atomic(path: Path, text: str) -> None:
@@ -274,7 +288,7 @@ def write_run(
         if timing is not None:
             (out / f"{name}.timing.csv").write_text(timing, encoding="utf-8", newline="\n")
         metrics[name] = {"params": run.params, **run.modules, "metrics": run.metrics}
-    (out / "metrics.json").write_text(json.dumps(round_floats(metrics), indent=2) + "\n", encoding="utf-8")
+    write_metrics(out / "metrics.json", metrics)
     (out / "study.toml").write_text(tomli_w.dumps(_tomlable(study_raw)), encoding="utf-8")
     (out / "provenance.json").write_text(
         json.dumps(provenance(seed, extra_provenance), indent=2) + "\n", encoding="utf-8"

@@ -123,18 +123,13 @@ class ImsmcController:
     def _solve(self, sub: str, v0: np.ndarray) -> tuple[np.ndarray | None, SolveResult]:
         res = self.solvers[sub].solve(v0, self._p)
         sp = self.problem.subproblems[sub]
-        if "G" in sp.blocks and np.isfinite(res.v).all():
-            # what the solver proposed for G, accepted or not: shows a run-away surface
-            w = sp.expand(res.v, self._p)
-            self._max_abs_G_tried = max(self._max_abs_G_tried, float(np.abs(w[self._sl_G]).max()))
-        else:
-            w = None
-        if np.isfinite(res.v).all():
-            self._last_point = (sub, sp.expand(res.v, self._p) if w is None else w)
-        if res.usable and self._feas_tol is not None:
-            w_chk = self._last_point[1] if self._last_point else None
-            if w_chk is not None and not self._feasible(w_chk):
-                res.status = "infeasible"
+        w = sp.expand(res.v, self._p) if np.isfinite(res.v).all() else None  # once per solve
+        if w is not None:
+            self._last_point = (sub, w)
+            if "G" in sp.blocks:  # what the solver proposed for G, accepted or not: a run-away surface
+                self._max_abs_G_tried = max(self._max_abs_G_tried, float(np.abs(w[self._sl_G]).max()))
+        if res.usable and self._feas_tol is not None and w is not None and not self._feasible(w):
+            res.status = "infeasible"
         if not res.usable:
             return None, res
         return (sp.expand(res.v, self._p) if w is None else w), res
