@@ -118,7 +118,7 @@ def first_step_data(study: Any, params: dict[str, Any] | None = None) -> tuple[A
     sub-problem's data), without solving."""
     from codesign.controllers import make_controller
 
-    ctrl = make_controller("imsmc", params or {}, study.plant.nominal())
+    ctrl = make_controller("imsmc", {**(params or {}), "engine": "python"}, study.plant.nominal())
     ctrl.reset(study.x0)
     captured: dict[str, np.ndarray] = {}
     solver = ctrl.solvers["full"]

@@ -55,7 +55,8 @@ def closed_loop_points(study: Any, formulation: str, init: str) -> list[SuitePoi
     from codesign.controllers import make_controller
     from codesign.simulate import simulate
 
-    ctrl = make_controller("imsmc", {"formulation": formulation, "init": init, "diagnostics": False},
+    ctrl = make_controller("imsmc", {"formulation": formulation, "init": init, "diagnostics": False,
+                                     "engine": "python"},
                            study.plant.nominal())
     pts: list[SuitePoint] = []
     for name, solver in ctrl.solvers.items():

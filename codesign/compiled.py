@@ -33,6 +33,11 @@ compiler (``$CC`` or ``cc``/``gcc``, ``-O2 -shared -fPIC``) into ``$CODESIGN_CAC
 without a compiler it returns the Function unchanged (CasADi's virtual machine). Nothing is
 downloaded.
 
+Steps 1–6 alone are :meth:`CompiledImsmc.controller_step` ``(zc, x) → (zc_next, yc, aux)``;
+the Python loop's fused step (:mod:`codesign.fused`) calls it once per step, built with
+``exact=True`` (each solve the Python solver stop for stop, :mod:`codesign.unrolled`) so that
+its statuses and fallbacks are the Python step's.
+
 Set-up (problem, G(0), sub-problems, options), surface, deviation, μ0 rule and summary are the
 Python loop's own (:mod:`codesign.imsmc_setup`, :mod:`codesign.reaching`). Sweeps:
 :func:`codesign.sweep.compiled_engine.run_batch` (``--engine compiled``) builds on this module.
@@ -62,7 +67,7 @@ from codesign.plant import NominalModel, Plant
 from codesign.problem import FastFunction
 from codesign.reaching import clip_mu0, deviation, mu0_out_of_range
 from codesign.simulate import DIVERGENCE_THRESHOLD
-from codesign.unrolled import UnrolledSolve, finite
+from codesign.unrolled import STATUSES, UnrolledSolve, finite
 
 __all__ = [
     "DEFAULT_ITERS",
@@ -83,6 +88,7 @@ COMPILED_SOLVERS = ("gauss-newton", "lm")
 _FLAGS = ("mu0_raw", "mu0", "J", "iters", "opt", "in_band", "fallback", "clipped", "resolved",
           "G_tried", "failed_sub")
 _FAILED_SUB = {1: "L", 2: "full", 3: "LG"}  # failed_sub code → sub-problem name
+_OK, _NONFINITE = STATUSES.index("ok"), STATUSES.index("nonfinite")
 
 
 # --- C code generation and its cache ------------------------------------------------------
@@ -178,6 +184,9 @@ class CompiledImsmc:
         iters: int | None = None,
         codegen: bool | None = None,
         threads: int = 2,
+        exact: bool = False,
+        setup: ImsmcSetup | None = None,
+        compact: bool = False,
     ) -> None:
         if config.solver not in COMPILED_SOLVERS:
             raise CodesignError(
@@ -186,7 +195,8 @@ class CompiledImsmc:
             )
         self.model, self.config, self.steps = model, config, int(steps)
         self.codegen, self.threads = codegen, threads
-        self.setup = setup = ImsmcSetup.build(model, config)
+        self.setup = setup = setup or ImsmcSetup.build(model, config)
+        self.exact = exact  # the Python solvers stop for stop (codesign.unrolled, exact)
         self.problem = setup.problem
         self.layout = lay = setup.layout
         self.options = setup.solver_options
@@ -198,7 +208,7 @@ class CompiledImsmc:
         self.clips = setup.clips
         self.solves = {
             n: UnrolledSolve(self.problem.subproblems[n], config.solver, self.options, self.iters,
-                             self.adaptive)
+                             self.adaptive, exact, compact)
             for n in setup.subproblem_names
         }
         nx, nu, N = lay.nx, lay.nu, lay.N
@@ -225,13 +235,18 @@ class CompiledImsmc:
 
     def _branch_full(self) -> ca.Function:
         """Outside the band: full solve, μ0 rule, LG re-solve. ``(p, w_prev) → (w, ok,
-        mu_raw, clipped, resolved, G_tried, failed_sub, iters, opt)``."""
+        mu_raw, clipped, resolved, G_tried, failed_sub, iters, opt, codes, w_at)``: ``codes``
+        the status of the (L, full, LG) solves (:data:`codesign.unrolled.STATUSES`, −1: not
+        run), ``w_at`` = (code of the sub-problem (1 L, 2 full, 3 LG) whose solve last returned a
+        finite point, 0: none; that point)."""
         cfg, lay = self.config, self.layout
         p, w_prev = ca.MX.sym("p", lay.np), ca.MX.sym("w", lay.nw)
         i_mu, sl_G, sl_w = lay.w_slices()["mu0"].start, lay.w_slices()["G"], lay.p_slices()["wfix"]
         full = self.solves["full"]
-        v, _, ok, opt, n_it = full.function(full.start(w_prev, cfg.init == "warm"), p)
+        v, _, ok, opt, n_it, *code = full.function(full.start(w_prev, cfg.init == "warm"), p)
         w = full.expand(v, p)
+        codes = ca.vertcat(-1, self._code(ok, code), -1)
+        w_at = ca.if_else(finite(v), ca.vertcat(2, w), ca.vertcat(0, w))  # (sub code, point)
         tried = ca.if_else(finite(v), ca.mmax(ca.fabs(w[sl_G])), 0)
         mu_raw = w[i_mu]
         failed = ca.if_else(ok, 0, 2)
@@ -246,13 +261,17 @@ class CompiledImsmc:
             # the LG solve runs only when it is needed (a Switch, not an if_else)
             q = ca.MX.sym("q", lay.np)
             wq = q[sl_w]
-            v_lg, _, ok_lg, opt_lg, it_lg = lg.function(lg.start(wq, True), q)
+            v_lg, _, ok_lg, opt_lg, it_lg, *code_lg = lg.function(lg.start(wq, True), q)
             w_lg = lg.expand(v_lg, q)
-            tried_lg = ca.if_else(finite(v_lg), ca.mmax(ca.fabs(w_lg[sl_G])), 0)
-            f_lg = ca.Function("lg_solve", [q], [w_lg, ok_lg, tried_lg, opt_lg, it_lg])
-            f_skip = ca.Function("lg_skip", [q], [q[sl_w], 1, 0, 0, 0])
+            fin_lg = finite(v_lg)
+            tried_lg = ca.if_else(fin_lg, ca.mmax(ca.fabs(w_lg[sl_G])), 0)
+            f_lg = ca.Function("lg_solve", [q], [w_lg, ok_lg, tried_lg, opt_lg, it_lg,
+                                                 self._code(ok_lg, code_lg), fin_lg])
+            f_skip = ca.Function("lg_skip", [q], [q[sl_w], 1, 0, 0, 0, -1, 0])
             sw = ca.Function.if_else("lg_switch", f_lg, f_skip)
-            w_r, ok_r, tried_r, opt_r, it_r = sw(resolved, p2)
+            w_r, ok_r, tried_r, opt_r, it_r, code_r, fin_r = sw(resolved, p2)
+            codes[2] = code_r
+            w_at = ca.if_else(fin_r, ca.vertcat(3, w_r), w_at)
             opt, n_it = ca.fmax(opt, opt_r), n_it + it_r  # the step's largest residual, as Python
             w = ca.if_else(resolved, w_r, w)
             failed = ca.if_else(ok, ca.if_else(ok_r, 0, 3), 2)
@@ -262,29 +281,41 @@ class CompiledImsmc:
         else:
             mu_raw = ca.if_else(ok, mu_raw, math.nan)
         return ca.Function(
-            "branch_full", [p, w_prev], [w, ok, mu_raw, clipped, resolved, tried, failed, n_it, opt]
+            "branch_full", [p, w_prev],
+            [w, ok, mu_raw, clipped, resolved, tried, failed, n_it, opt, codes, w_at],
         )
+
+    def _code(self, ok: ca.MX, code: list[ca.MX]) -> ca.MX:
+        """A solve's status code: its own (exact) or ok / nonfinite from ``ok``."""
+        return code[0] if code else ca.if_else(ok, _OK, _NONFINITE)
 
     def _branch_band(self) -> ca.Function:
         """Inside the band: G, μ0 kept, the L solve. Same outputs as :meth:`_branch_full`."""
         lay = self.layout
         p, w_prev = ca.MX.sym("p", lay.np), ca.MX.sym("w", lay.nw)
         sol = self.solves["L"]
-        v, _, ok, opt, n_it = sol.function(sol.start(w_prev, self.config.init == "warm"), p)
+        v, _, ok, opt, n_it, *code = sol.function(sol.start(w_prev, self.config.init == "warm"), p)
         w = sol.expand(v, p)
+        codes = ca.vertcat(self._code(ok, code), -1, -1)
         return ca.Function(
-            "branch_band", [p, w_prev], [w, ok, math.nan, 0, 0, 0, ca.if_else(ok, 0, 1), n_it, opt]
+            "branch_band", [p, w_prev],
+            [w, ok, math.nan, 0, 0, 0, ca.if_else(ok, 0, 1), n_it, opt, codes,
+             ca.vertcat(finite(v), w)],
         )
 
     @cached_property
-    def step_function(self) -> ca.Function:
-        """``(z, f(k), a) → (z_next, y)``: one step of Algorithm 1 and the plant."""
+    def controller_step(self) -> ca.Function:
+        """``(zc, x) → (zc_next, yc, aux)``: one step of Algorithm 1 (no plant). ``zc`` is the
+        controller's part of the state ``z`` (all of it but ``x``), ``yc`` the rows of ``y``
+        after ``x``; ``aux = (codes (L, full, LG), sub, w_at, p)``: each solve's status, the
+        sub-problem and point the step's diagnostics are taken at (sub 0: none finite), and
+        the step's parameter vector."""
         cfg, lay, model = self.config, self.layout, self.model
         nx, nu, N = lay.nx, lay.nu, lay.N
-        z, fk, a = ca.MX.sym("z", self.nz), ca.MX.sym("f", nx), ca.MX.sym("a", nx * nx)
-        st = self._split_z(z)
-        x, w_prev = st["x"], st["w"]
-        Xk = ca.vertcat(x, st["Xk"][: nx * (N - 1)])  # Algorithm 1 step 5 for the new state
+        zc, x = ca.MX.sym("zc", self.nz - nx), ca.MX.sym("x", nx)
+        st = self._split_z(ca.vertcat(x, zc))
+        w_prev = st["w"]
+        Xk = ca.vertcat(x, _head(st["Xk"], nx * (N - 1)))  # Algorithm 1 step 5 for the new state
         Xkm1 = st["Xk"]
         sl = lay.w_slices()
         s = sliding_variable(w_prev, x, lay, model.rf.T)
@@ -295,19 +326,32 @@ class CompiledImsmc:
         assert p.numel() == lay.np
         in_band = ca.sqrt(ca.sumsqr(s)) <= cfg.Omega
         branch = ca.Function.if_else("band_switch", self._branch_band(), self._branch_full())
-        w_new, ok, mu_raw, clipped, resolved, tried, failed, n_it, opt = branch(in_band, p, w_prev)
+        w_new, ok, mu_raw, clipped, resolved, tried, failed, n_it, opt, codes, w_at = branch(
+            in_band, p, w_prev)
         w = ca.if_else(ok, w_new, w_prev)  # fallback: keep the previous (L, G, μ0)
         u, _, _, J = self.problem.functions["law"](w, p)
-        Ukm1 = ca.vertcat(u, st["Ukm1"][: nu * (N - 1)])
-        x_next = ca.mtimes(ca.reshape(a, nx, nx), x) + ca.mtimes(ca.DM(model.B), u) + fk
-        z_next = ca.vertcat(x_next, Xk, Xkm1, Ukm1, w, varpi, s, 0)
+        Ukm1 = ca.vertcat(u, _head(st["Ukm1"], nu * (N - 1)))
+        zc_next = ca.vertcat(Xk, Xkm1, Ukm1, w, varpi, s, 0)
         flags = {
             "mu0_raw": mu_raw, "mu0": w[sl["mu0"]], "J": J, "iters": n_it, "opt": opt,
             "in_band": in_band, "fallback": 1 - ok, "clipped": clipped, "resolved": resolved,
             "G_tried": tried, "failed_sub": failed,
         }
-        y = ca.vertcat(x, u, s, w[sl["G"]], w[sl["L"]], varpi, *(flags[f] for f in _FLAGS))
-        return ca.Function("imsmc_step", [z, fk, a], [z_next, y], ["z", "f", "a"], ["z_next", "y"])
+        yc = ca.vertcat(u, s, w[sl["G"]], w[sl["L"]], varpi, *(flags[f] for f in _FLAGS))
+        return ca.Function("imsmc_controller", [zc, x], [zc_next, yc, ca.vertcat(codes, w_at, p)],
+                           ["zc", "x"], ["zc_next", "yc", "aux"])
+
+    @cached_property
+    def step_function(self) -> ca.Function:
+        """``(z, f(k), a) → (z_next, y)``: one step of Algorithm 1 and the plant."""
+        nx = self.layout.nx
+        z, fk, a = ca.MX.sym("z", self.nz), ca.MX.sym("f", nx), ca.MX.sym("a", nx * nx)
+        x = z[:nx]
+        zc_next, yc, _ = self.controller_step(z[nx:], x)
+        u = yc[: self.layout.nu]
+        x_next = ca.mtimes(ca.reshape(a, nx, nx), x) + ca.mtimes(ca.DM(self.model.B), u) + fk
+        return ca.Function("imsmc_step", [z, fk, a], [ca.vertcat(x_next, zc_next), ca.vertcat(x, yc)],
+                           ["z", "f", "a"], ["z_next", "y"])
 
     def z0(self, x0: ca.MX | np.ndarray) -> ca.MX:
         """The state before step 0: empty data table, w = (0, G(0), μ0_init), ϖ1 = 0."""
@@ -401,6 +445,11 @@ class CompiledImsmc:
             float(np.linalg.norm(G, axis=1).max()) if G.size else 0.0,
             {"compiled_iters": self.iters, "compiled_adaptive": self.adaptive},
         )
+
+
+def _head(v: ca.MX, n: int) -> ca.MX:
+    """The first ``n`` entries of a column (an empty column for ``n = 0``: N = 1)."""
+    return v[:n] if n else ca.MX(0, 1)
 
 
 def disturbance_sequence(plant: Plant, steps: int) -> np.ndarray:

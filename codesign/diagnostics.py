@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -146,6 +147,8 @@ class StepDiagnoser:
         self._jac = FastFunction(f)
         self._J = FastFunction(problem.functions["objective"])
         self._g = FastFunction(problem.functions["constraints"])
+        self._maps: dict[tuple[int, int], ca.Function] = {}
+        self._free = {name: sp.free for name, sp in problem.subproblems.items()}
         sub = next(iter(problem.subproblems.values()))
         self._lbg, self._ubg = sub.lbg, sub.ubg
         self._lbw, self._ubw = problem.lbw, problem.ubw
@@ -171,6 +174,15 @@ class StepDiagnoser:
         gtol = ACTIVE_TOL * (1.0 + np.abs(g))
         active = (g <= self._lbg + gtol) | (g >= self._ubg - gtol)
         return Jr[:, free], np.vstack([Jr[:, cols], Jg[active][:, cols]])
+
+    def _mapped(self, f: FastFunction, n: int) -> ca.Function:
+        """``f.map(n)``, built once per (Function, n): a run's length repeats."""
+        key, maps = (id(f), n), self._maps
+        if key not in maps:
+            if len(maps) > 64:  # a bounded cache: many run lengths only rebuild
+                maps.clear()
+            maps[key] = f.function.map(n)
+        return maps[key]
 
     def _ray_possible(self, sub: SubProblem, w: np.ndarray) -> bool:
         sl = self.layout.w_slices()
@@ -209,31 +221,74 @@ class StepDiagnoser:
         P: np.ndarray,
         W_used: np.ndarray,
     ) -> list[StepDiagnostics]:
-        """:meth:`__call__` for ``K`` steps at once: ``subs[k]``, rows ``W[k]`` (the point),
-        ``P[k]`` (its data), ``W_used[k]`` (what the law used); mapped CasADi calls and one
-        stacked SVD per matrix shape instead of ``K`` Python round trips."""
+        """:meth:`__call__` for ``K`` steps at once (:meth:`batch_columns`, one object a step).
+
+        Parameters
+        ----------
+        subs : list of SubProblem
+            The sub-problem of each step's point.
+        W, P, W_used : numpy.ndarray
+            Rows: the point, its data ``p``, the ``w`` the law used.
+
+        Returns
+        -------
+        list of StepDiagnostics
+            One per step.
+        """
+        c = self.batch_columns(subs, W, P, W_used)
+        return [
+            StepDiagnostics(r, j, gn, bool(u), bool(i))
+            for r, j, gn, u, i in zip(c["jac_rank"], c["jac_cond"], c["G_norm"], c["unattained"],
+                                      c["ill_posed"], strict=True)
+        ]
+
+    def batch_columns(
+        self,
+        subs: list[SubProblem],
+        W: np.ndarray,
+        P: np.ndarray,
+        W_used: np.ndarray,
+    ) -> dict[str, list[Any]]:
+        """:meth:`__call__` for ``K`` steps at once, as telemetry columns: mapped CasADi
+        calls and one stacked SVD per matrix shape instead of ``K`` Python round trips.
+
+        Parameters
+        ----------
+        subs : list of SubProblem
+            The sub-problem of each step's point.
+        W, P, W_used : numpy.ndarray
+            Rows: the point (``K × nw``), its data ``p``, the ``w`` the law used.
+
+        Returns
+        -------
+        dict
+            ``jac_rank``, ``jac_cond``, ``G_norm``, ``unattained``, ``ill_posed`` (0/1), K each.
+        """
         lay, K = self.layout, len(subs)
         if K == 0:
-            return []
+            return {k: [] for k in ("jac_rank", "jac_cond", "G_norm", "unattained", "ill_posed")}
         finite = np.isfinite(W).all(axis=1)
         Wf = np.where(finite[:, None], W, 0.0)
-        f = self._jac.function.map(K)
+        f = self._mapped(self._jac, K)
         Jr, g, Jg = (np.asarray(a) for a in f(Wf.T, P.T))
         nr, ng = f.size1_out(0), f.size1_out(1)
         Jr = Jr.reshape(nr, K, lay.nw).transpose(1, 0, 2)
         Jg = Jg.reshape(ng, K, lay.nw).transpose(1, 0, 2)
         g = g.reshape(ng, K).T
         # path test: J at w(t) for every t, feasibility of every w(t), in two mapped calls
-        ray_ok = np.array([finite[k] and self._ray_possible(subs[k], W[k]) for k in range(K)])
+        sl = lay.w_slices()
+        both = np.array(["L" in sp.blocks and "G" in sp.blocks for sp in subs])
+        with np.errstate(invalid="ignore"):
+            ray_ok = finite & both & (W[:, sl["L"]] != 0).any(axis=1) & (W[:, sl["G"]] != 0).any(axis=1)
         idx = np.flatnonzero(ray_ok)
         ray = np.zeros(K, dtype=bool)
         if idx.size:
             nt = len(PATH_T)
             pts = np.stack([W[idx]] + [_scale_rows(W[idx], lay, t) for t in PATH_T], axis=1)
             Pp = np.repeat(P[idx], nt + 1, axis=0)
-            Jt = np.asarray(self._J.function.map(idx.size * (nt + 1))(pts.reshape(-1, lay.nw).T, Pp.T))
+            Jt = np.asarray(self._mapped(self._J, idx.size * (nt + 1))(pts.reshape(-1, lay.nw).T, Pp.T))
             Jt = Jt.reshape(idx.size, nt + 1)
-            gt = np.asarray(self._g.function.map(idx.size * (nt + 1))(pts.reshape(-1, lay.nw).T, Pp.T))
+            gt = np.asarray(self._mapped(self._g, idx.size * (nt + 1))(pts.reshape(-1, lay.nw).T, Pp.T))
             gt = gt.reshape(ng, idx.size, nt + 1).transpose(1, 2, 0)
             feas = _within(pts, self._lbw, self._ubw).all(axis=2)
             feas &= _within(gt, self._lbg, self._ubg).all(axis=2)
@@ -247,12 +302,18 @@ class StepDiagnoser:
         rank = np.full(K, -1)
         cond = np.full(K, math.nan)
         flat = np.zeros(K, dtype=bool)
-        groups: dict[tuple[str, bytes, bytes], list[int]] = {}
-        for k in np.flatnonzero(finite):
-            free = subs[k].free
-            key = (subs[k].name, at_bound[k, free].tobytes(), active[k].tobytes())
-            groups.setdefault(key, []).append(int(k))
-        for ids in groups.values():
+        # steps with the same sub-problem, active bounds and active constraints share the
+        # shapes of their two matrices: one stacked SVD per group
+        names = sorted({sp.name for sp in subs})
+        sub_id = np.array([names.index(sp.name) for sp in subs])
+        free_mask = np.zeros((K, lay.nw), dtype=bool)
+        for i, name in enumerate(names):
+            free_mask[np.ix_(sub_id == i, self._free[name])] = True
+        keys = np.concatenate([sub_id[:, None], at_bound & free_mask, active], axis=1).astype(np.int8)
+        fin = np.flatnonzero(finite)
+        _, inverse = np.unique(keys[fin], axis=0, return_inverse=True)
+        for grp in range(int(inverse.max()) + 1 if fin.size else 0):
+            ids = fin[inverse.ravel() == grp]
             sub, k0 = subs[ids[0]], ids[0]
             free = sub.free
             cols = free[~at_bound[k0, free]]
@@ -264,12 +325,13 @@ class StepDiagnoser:
             srank = rank[ids] if same and self.has_residual else _summaries(stacked)[0]
             flat[ids] = srank < cols.size
         G_norm = [math.sqrt(float(r @ r)) for r in W_used[:, self._sl_G]]  # = np.linalg.norm
-        return [
-            StepDiagnostics(int(rank[k]), float(cond[k]), float(G_norm[k]), bool(ray[k]),
-                            bool(ray[k] or flat[k]))
-            if finite[k] else StepDiagnostics(-1, math.nan, float(G_norm[k]), False, False)
-            for k in range(K)
-        ]
+        return {
+            "jac_rank": np.where(finite, rank, -1).tolist(),
+            "jac_cond": np.where(finite, cond, math.nan).tolist(),
+            "G_norm": G_norm,
+            "unattained": (finite & ray).astype(int).tolist(),
+            "ill_posed": (finite & (ray | flat)).astype(int).tolist(),
+        }
 
 
 def _scale_rows(W: np.ndarray, layout: Layout, t: float) -> np.ndarray:

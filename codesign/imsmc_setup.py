@@ -21,6 +21,7 @@ import casadi as ca
 import numpy as np
 
 from codesign.diagnostics import REJECT_FLAGS
+from codesign.errors import ConfigError
 from codesign.formulation import formulation_spec, parse_formulation_params
 from codesign.params import (
     int_at_least,
@@ -100,6 +101,19 @@ class ImsmcConfig:
         reject_flags_error,
         "flags that reject a solved step like a failed solve (fallback): " + ", ".join(REJECT_FLAGS),
     )
+    engine: str = param(
+        "auto",
+        one_of("auto", "fused", "python"),
+        "the Python loop's step: fused (one compiled CasADi call, the solver's iteration stop "
+        "for stop; gauss-newton or lm without reject or hard constraints), python, or auto "
+        "(fused where it applies)",
+    )
+    fused_codegen: Any = param(
+        "auto",
+        lambda v: None if v == "auto" or isinstance(v, bool) else "expected true, false or 'auto'",
+        "the fused step as C code: auto (when a C compiler is found), true (required) or false "
+        "(CasADi's VM); compiled once per problem (~1 s) into the disk cache",
+    )
 
     def validate(self, prefix: str) -> None:
         spec = formulation_spec(self.formulation, field=f"{prefix}.formulation")
@@ -107,6 +121,9 @@ class ImsmcConfig:
             spec, self.formulation_params, prefix=f"{prefix}.formulation_params"
         )
         merge_options(solver_plugin(self.solver), self.solver_options)
+        if self.engine == "fused" and (self.solver not in ("gauss-newton", "lm") or self.reject):
+            why = "imsmc.reject is set" if self.reject else f"imsmc.solver is {self.solver!r}"
+            raise ConfigError(f"{prefix}.engine", f"fused needs gauss-newton or lm without reject ({why})")
 
 
 @dataclass(frozen=True)

@@ -311,10 +311,15 @@ class Plant:
             ``f(k)``.
         """
         out = np.zeros(self.nx)
-        for w in self.disturbance:
-            if w.active(k):
-                out += np.asarray(w.value)
+        for start, stop, value in self._windows:
+            if start <= k <= stop:
+                out += value
         return out
+
+    @functools.cached_property
+    def _windows(self) -> tuple[tuple[int, int, np.ndarray], ...]:
+        """The disturbance windows with their values as arrays, once (f is called per step)."""
+        return tuple((w.start, w.stop, np.asarray(w.value, dtype=float)) for w in self.disturbance)
 
     def nominal(self) -> NominalModel:
         """What a controller may know.

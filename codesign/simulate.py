@@ -11,6 +11,7 @@ the commanded one is kept in the extra columns ``u_cmd1…`` (the measured state
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -115,6 +116,9 @@ def simulate(
     if noise is not None:
         columns += [f"xm{i + 1}" for i in range(nx)]
     extra: dict[str, list[Any]] = {c: [] for c in columns}
+    # columns the controller computes for the whole run after it (finish_columns)
+    deferred = set(getattr(controller, "deferred_columns", ()))
+    live = [c for c in controller.columns if c not in deferred]
     x = np.asarray(x0, dtype=float).copy()
     xs[0] = x
     controller.reset(x if rng is None else x + noise * rng.standard_normal(nx))
@@ -126,7 +130,7 @@ def simulate(
         xm = x if rng is None else x + noise * rng.standard_normal(nx)
         out = controller.step(k, xm.copy())
         u = np.asarray(out.u, dtype=float)
-        for c in controller.columns:
+        for c in live:
             extra[c].append(out.extra.get(c, ""))
         if u_max is not None:
             for i in range(nu):
@@ -140,7 +144,8 @@ def simulate(
         us[k], ss[k] = u, out.s
         x = plant.step(x, u, k)
         xs[k + 1] = x
-        if not np.all(np.isfinite(x)) or np.linalg.norm(x) > divergence:
+        norm = math.sqrt(float(x @ x))  # NaN or inf for a non-finite x: both fail the test
+        if not norm <= divergence:
             status, stop = "diverged", k + 1
             break
     wall = time.perf_counter() - t0
@@ -149,6 +154,9 @@ def simulate(
     finish = getattr(controller, "finish_columns", None)
     if finish is not None:
         extra.update(finish())
+    missing = [c for c in deferred if len(extra[c]) < K]
+    if missing:
+        raise RuntimeError(f"controller {controller.name!r}: finish_columns() left out {missing[0]!r}")
     summary = controller.summary()
     if u_max is not None:
         summary = {**summary, "saturated_steps": saturated}

@@ -246,6 +246,15 @@ CATALOGUE: tuple[BadInput, ...] = (
     _set("robust.compensator=nope", "robust.compensator: expected one of 'accumulated', 'model', 'none', got 'nope'",
          UNKNOWN),
     _set("imsmc.init=cold", "imsmc.init: expected one of 'zero', 'warm', got 'cold'", UNKNOWN),
+    _set("imsmc.engine=compiled", "imsmc.engine: expected one of 'auto', 'fused', 'python', got 'compiled'",
+         UNKNOWN),
+    _run(
+        "example1-case1", "--set", "imsmc.engine=fused", "--set", "imsmc.solver=ipopt",
+        message="imsmc.engine: fused needs gauss-newton or lm without reject (imsmc.solver is 'ipopt')",
+        category=UNKNOWN,
+    ),
+    _set("imsmc.fused_codegen=maybe", "imsmc.fused_codegen: expected true, false or 'auto', got 'maybe'",
+         TYPES),
     _run(
         "example1-case1", "--controllers", "robust", "--set", "robust.G=best",
         message="robust.G: expected 'lmi', 'paper', 'zero' or a 1x2 matrix, got 'best'", category=UNKNOWN,

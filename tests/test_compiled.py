@@ -29,7 +29,7 @@ def _law(params: dict, steps: int = STEPS, plant=None, **kw) -> cm.CompiledImsmc
 
 
 def _python(params: dict, plant, steps: int = STEPS):  # noqa: ANN001, ANN202
-    ctrl = make_controller("imsmc", params, plant.nominal())
+    ctrl = make_controller("imsmc", {**params, "engine": "python"}, plant.nominal())
     return ctrl, simulate(plant, ctrl, PAPER_X0, steps)
 
 
@@ -81,7 +81,7 @@ def test_warm_start_every_solve_matches(solver: str, formulation: str) -> None:
     plant = paper_plant(0.8)
     params = {"solver": solver, "solver_options": {"fixed_iters": 5}, "init": "warm",
               "formulation": formulation}
-    ctrl = make_controller("imsmc", params, plant.nominal())
+    ctrl = make_controller("imsmc", {**params, "engine": "python"}, plant.nominal())
     calls: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]] = []
     for name, sol in ctrl.solvers.items():
         def record(v0, p, orig=sol.solve, name=name):  # noqa: ANN001, ANN202

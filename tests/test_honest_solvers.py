@@ -28,7 +28,8 @@ def _fd_grad(fun, v: np.ndarray, h: float = 1e-6) -> np.ndarray:
 def _warm_points(k_max: int = 80):
     """``(k, sub, v0, p)`` of every solve of a warm-start Gauss-Newton run of Example 1."""
     st = load_study("example1-case1", warn=False)
-    ctrl = make_controller("imsmc", {"init": "warm", "diagnostics": False}, st.plant.nominal())
+    ctrl = make_controller("imsmc", {"init": "warm", "diagnostics": False, "engine": "python"},
+                           st.plant.nominal())
     pts, k = [], [0]
     for name, solver in ctrl.solvers.items():
         orig = solver.solve
@@ -145,13 +146,16 @@ def test_reject_bad_value_is_one_line_error(bad) -> None:
     assert "imsmc.reject" in msg and "\n" not in msg and "ill_posed" in msg
 
 
-@pytest.mark.parametrize("params", [{}, {"init": "warm"}, {"formulation": "regularized"},
+@pytest.mark.parametrize("params", [{}, {"engine": "python"}, {"init": "warm"},
+                                    {"formulation": "regularized"},
                                     {"formulation": "bounded-g", "solver": "ipopt"}])
 def test_batched_diagnostics_equal_per_step(params: dict) -> None:
-    """The diagnostics computed after the run equal the per-step reference at every step."""
+    """The diagnostics computed after the run equal the per-step reference at every step
+    (points recorded by the Python step, or given as arrays by the fused one)."""
     ctrl, tr = _run(params, steps=120)
     subs = ctrl.problem.subproblems
-    for k, (sub, w_at, p, w_used) in enumerate(ctrl._diag_points):
+    pts = ctrl._diag_points
+    for k, (sub, w_at, p, w_used) in enumerate(zip(*pts, strict=True) if isinstance(pts, tuple) else pts):
         d = ctrl._diag(subs[sub], w_at, p, w_used)
         assert tr.extra["jac_rank"][k] == d.jac_rank
         c = tr.extra["jac_cond"][k]

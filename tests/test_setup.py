@@ -143,7 +143,8 @@ def test_w_prev_stays_the_previous_solution_through_the_resolve(prox_slack: str)
     """Python loop: during the LG re-solve the wprev block still holds w(k−1), while wfix
     holds the clipped full solution."""
     plant = paper_plant(2.0)
-    ctrl = make_controller("imsmc", {"formulation": prox_slack, "resolve": "always"}, plant.nominal())
+    ctrl = make_controller("imsmc", {"formulation": prox_slack, "resolve": "always", "engine": "python"},
+                           plant.nominal())
     lay, seen = ctrl.layout, []
     ps = lay.p_slices()
     solve = ctrl.solvers["LG"].solve

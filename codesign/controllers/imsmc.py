@@ -37,7 +37,9 @@ import numpy as np
 
 from codesign.controllers.base import StepOutput, jsonable, register_controller
 from codesign.diagnostics import StepDiagnoser, StepRejecter
+from codesign.errors import ConfigError
 from codesign.formulation import formulation_spec
+from codesign.fused import FusedStep, fused_reason
 from codesign.imsmc_setup import COUNT_KEYS, ImsmcConfig, ImsmcSetup, imsmc_summary, sliding_variable
 from codesign.plant import NominalModel
 from codesign.problem import CoDesignProblem, FastFunction
@@ -71,6 +73,11 @@ class ImsmcController:
         if self._feas_tol is not None:
             self._g = FastFunction(self.problem.functions["constraints"])
         self._diag = StepDiagnoser(self.problem) if config.diagnostics else None
+        self.engine, self.engine_reason = _engine(setup)
+        self._fused = (
+            FusedStep(setup, codegen=None if config.fused_codegen == "auto" else config.fused_codegen)
+            if self.engine == "fused" else None
+        )
         self._reject = StepRejecter(self.problem, config.reject) if config.reject else None
         self._i_mu = lay.w_slices()["mu0"].start
         self._sl_G = lay.w_slices()["G"]
@@ -97,6 +104,10 @@ class ImsmcController:
             *(DIAG_COLUMNS if config.diagnostics else ()),
             "solve_us",
         )
+        #: columns :meth:`finish_columns` gives for the whole run (``step`` leaves them out)
+        self.deferred_columns = (
+            self.columns if self._fused else (DIAG_COLUMNS if config.diagnostics else ())
+        )
         self.reset(np.zeros(model.nx))
 
     def reset(self, x0: np.ndarray) -> None:
@@ -116,9 +127,13 @@ class ImsmcController:
         self._max_abs_G_tried = 0.0  # over every finite G a solver returned, accepted or not
         self._max_G_norm = 0.0
         self._diag_counts = Counter({"ill_posed_steps": 0, "unattained_steps": 0})
-        self._diag_points: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]] = []
+        #: (sub, point, p, w used) per step; the fused step gives them as arrays at once
+        self._diag_points: Any = []
         self._diag_columns: dict[str, list[Any]] | None = None
         self._last_point: tuple[str, np.ndarray] | None = None
+        self._fused_columns: dict[str, list[Any]] | None = None
+        if self._fused is not None:
+            self._fused.reset()
 
     def _solve(self, sub: str, v0: np.ndarray) -> tuple[np.ndarray | None, SolveResult]:
         res = self.solvers[sub].solve(v0, self._p)
@@ -144,6 +159,10 @@ class ImsmcController:
         return bool(np.all(g >= sub.lbg - tol) and np.all(g <= sub.ubg + tol))
 
     def step(self, k: int, x: np.ndarray) -> StepOutput:
+        if self._fused is not None:
+            self._fused_columns = None
+            u, s = self._fused.step(x)
+            return StepOutput(u=u, s=s)
         cfg, lay, p = self.config, self.layout, self._p
         lay.push_state(p, x)
         w_prev = self._w
@@ -225,26 +244,48 @@ class ImsmcController:
         return StepOutput(u=u, s=s, extra=extra)
 
     def finish_columns(self) -> dict[str, list[Any]]:
-        """The diagnostics columns of every step so far, computed at once
-        (:meth:`codesign.diagnostics.StepDiagnoser.batch`); ``{}`` without diagnostics."""
+        """The :attr:`deferred_columns` of every step so far, computed at once: the fused
+        step's telemetry (:meth:`codesign.fused.FusedStep.columns`) and the diagnostics
+        (:meth:`codesign.diagnostics.StepDiagnoser.batch`)."""
+        cols: dict[str, list[Any]] = {}
+        if self._fused is not None:
+            cols = self._fused_finish()
         if self._diag is None:
-            return {}
-        if self._diag_columns is None or len(self._diag_columns["G_norm"]) != len(self._diag_points):
-            pts = self._diag_points
+            return cols
+        return {**cols, **self._diag_finish()}
+
+    def _fused_finish(self) -> dict[str, list[Any]]:
+        """The fused run's columns, counters and diagnostics points (once per run length)."""
+        fused = self._fused
+        assert fused is not None
+        if self._fused_columns is None:
+            cols, extra = fused.columns() if fused.steps else ({c: [] for c in self.columns}, None)
+            if extra is not None:
+                self._counts = Counter({**self._counts, **extra["counts"]})
+                self._status = extra["status"]
+                self._iters = extra["iters"]
+                self._max_abs_G, self._max_abs_G_tried = extra["max_abs_G"], extra["max_abs_G_tried"]
+                self._max_G_norm = extra["max_G_norm"]
+                self._diag_points = extra["points"]
+            self._w = fused.w.copy() if fused.steps else self.setup.w0
+            self._fused_columns = {c: v for c, v in cols.items() if c not in DIAG_COLUMNS}
+        return self._fused_columns
+
+    def _diag_finish(self) -> dict[str, list[Any]]:
+        assert self._diag is not None
+        pts = self._diag_points
+        n = len(pts[0]) if isinstance(pts, tuple) else len(pts)
+        if self._diag_columns is None or len(self._diag_columns["G_norm"]) != n:
             subs = self.problem.subproblems
-            ds = self._diag.batch(
-                [subs[q[0]] for q in pts],
-                *(np.array([q[i] for q in pts]).reshape(len(pts), -1) for i in (1, 2, 3)),
-            )
-            self._diag_counts["ill_posed_steps"] = sum(int(d.ill_posed) for d in ds)
-            self._diag_counts["unattained_steps"] = sum(int(d.unattained) for d in ds)
-            self._diag_columns = {
-                "jac_rank": [d.jac_rank for d in ds],
-                "jac_cond": [d.jac_cond for d in ds],
-                "G_norm": [d.G_norm for d in ds],
-                "unattained": [int(d.unattained) for d in ds],
-                "ill_posed": [int(d.ill_posed) for d in ds],
-            }
+            if isinstance(pts, tuple):  # the fused step's arrays (FusedStep.columns)
+                names, W, P, Wu = pts
+            else:
+                names = [q[0] for q in pts]
+                W, P, Wu = (np.array([q[i] for q in pts]).reshape(n, -1) for i in (1, 2, 3))
+            cols = self._diag.batch_columns([subs[q] for q in names], W, P, Wu)
+            self._diag_counts["ill_posed_steps"] = sum(cols["ill_posed"])
+            self._diag_counts["unattained_steps"] = sum(cols["unattained"])
+            self._diag_columns = cols
         return self._diag_columns
 
     def params(self) -> dict[str, Any]:
@@ -261,6 +302,8 @@ class ImsmcController:
                 if self.clips
                 else "none",
                 "fallback": "keep the previous step's (L, G, mu0)",
+                "engine_used": self.engine,
+                **({"engine_reason": self.engine_reason} if self.engine_reason else {}),
             }
         )
 
@@ -272,12 +315,21 @@ class ImsmcController:
         dict
             Counters, status counts, G statistics, final G and μ0.
         """
-        self.finish_columns()  # the diagnostics counts
+        self.finish_columns()  # the fused step's counters and the diagnostics counts
         return imsmc_summary(
             self.layout, self._w, self._counts, self._status, self._iters, self._max_abs_G,
             self._max_abs_G_tried, self._max_G_norm,
             dict(self._diag_counts) if self._diag is not None else None,
         )
+
+
+def _engine(setup: ImsmcSetup) -> tuple[str, str | None]:
+    """``(engine, why not fused)`` for ``imsmc.engine`` (``fused`` that cannot be: an error)."""
+    want = setup.config.engine
+    why = fused_reason(setup) if want != "python" else None
+    if want == "fused" and why:
+        raise ConfigError("imsmc.engine", f"fused is not possible: {why}")
+    return ("python", why) if want == "python" or why else ("fused", None)
 
 
 @register_controller(

@@ -71,7 +71,8 @@ class LevenbergMarquardt(LeastSquaresSolver):
             if pred > 0 and ft < f:
                 rho = (f - ft) / pred
                 v = vt
-                lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                t = 2.0 * rho - 1.0
+                lam *= max(1.0 / 3.0, 1.0 - t * t * t)
                 nu = 2.0
                 if not fixed and float(np.abs(s).max()) <= xtol * (1.0 + float(np.abs(v).max())):
                     stop = "xtol"

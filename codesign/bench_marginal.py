@@ -1,0 +1,96 @@
+"""The closed loop's marginal cost per step, solver against solver, in one run.
+
+``marginal = (t(2K) − t(K)) / K`` for a Python closed loop (:func:`codesign.simulate.simulate`,
+controller built once and reset by each run): the cost of one more step, without the fixed
+cost of a run (reset, summary, the diagnostics batch's call overhead). Each repeat times every
+configuration once, in turn, so that a change in the machine's load touches all of them; the
+median over repeats is reported, and the ratio to IPOPT's median with the same diagnostics
+setting (issue 14's target: IPOPT over Gauss-Newton ≥ 30× with default options).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from codesign.bench import Timing
+
+__all__ = ["CONFIGS", "bench_marginal", "marginal_ratios"]
+
+#: (name, imsmc parameters, note): the default Gauss-Newton step (fused, C when a compiler
+#: is found), the same in CasADi's VM, the Python step, LM, IPOPT — each with and without the
+#: per-step diagnostics
+CONFIGS: tuple[tuple[str, dict[str, Any], str], ...] = (
+    ("ipopt", {"solver": "ipopt"}, "Python step (IPOPT has no fused form)"),
+    ("gauss-newton", {}, "default: fused step"),
+    ("gauss-newton vm", {"fused_codegen": False}, "fused step in CasADi's VM"),
+    ("gauss-newton python", {"engine": "python"}, "Python step"),
+    ("lm", {"solver": "lm"}, "default: fused step"),
+)
+
+
+def bench_marginal(study: Any, repeat: int, steps: int = 200) -> list[Timing]:
+    """Marginal µs per closed-loop step of each :data:`CONFIGS` entry, diagnostics on and off.
+
+    Parameters
+    ----------
+    study : Study
+        The study whose plant and x(0) are run (Example 1 case 1 in ``codesign bench``).
+    repeat : int
+        Repeats (each times every configuration once, alternating).
+    steps : int
+        ``2K``: the long run; the short one is ``K = steps // 2``.
+
+    Returns
+    -------
+    list of Timing
+        Group ``marginal``, ``ns`` = marginal nanoseconds per step of each repeat,
+        ``iterations`` = solver iterations per step, ``note`` = what runs.
+    """
+    from codesign.controllers import make_controller
+    from codesign.simulate import simulate
+
+    half = steps // 2
+    built, out = [], []
+    for diag in (True, False):
+        for name, params, note in CONFIGS:
+            ctrl = make_controller("imsmc", {**params, "diagnostics": diag}, study.plant.nominal())
+            tr = simulate(study.plant, ctrl, study.x0, steps)  # warm-up, and the iteration count
+            t = Timing("marginal", name if diag else f"{name}, no diagnostics",
+                       iterations=tr.summary["solver_iterations"] / max(1, tr.steps),
+                       note=f"{note}; {getattr(ctrl, 'engine', '')} engine")
+            built.append((ctrl, t))
+            out.append(t)
+
+    def run(ctrl: Any, n: int) -> float:
+        t0 = time.perf_counter()
+        simulate(study.plant, ctrl, study.x0, n)
+        return time.perf_counter() - t0
+
+    for _ in range(repeat):
+        for ctrl, t in built:
+            t.ns.append(int((run(ctrl, steps) - run(ctrl, half)) / (steps - half) * 1e9))
+    return out
+
+
+def marginal_ratios(timings: list[Timing]) -> dict[str, float]:
+    """IPOPT's median over each configuration's, with the same diagnostics setting.
+
+    Parameters
+    ----------
+    timings : list of Timing
+        :func:`bench_marginal`'s output.
+
+    Returns
+    -------
+    dict
+        name → ratio.
+    """
+    by = {t.name: t.median_us for t in timings}
+    out = {}
+    for name, us in by.items():
+        ref = by["ipopt, no diagnostics" if name.endswith("no diagnostics") else "ipopt"]
+        out[name] = float(ref / us) if us > 0 and np.isfinite(us) else float("nan")
+    return out

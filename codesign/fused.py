@@ -1,0 +1,221 @@
+"""The fused IMSMC step: Algorithm 1 for one step as one compiled CasADi call from the Python
+closed loop (:class:`codesign.controllers.imsmc.ImsmcController`, ``imsmc.engine``).
+
+The per-step Python of the controller (data table, surface, compensator, band switch, the
+solver's iteration loop, μ0 rule, law, telemetry) costs ~10× the solve itself. :class:`FusedStep`
+moves all of it into :attr:`codesign.compiled.CompiledImsmc.controller_step`, built from the
+same :class:`codesign.imsmc_setup.ImsmcSetup` as the Python step, with the solves in the
+**exact** unrolled form (:mod:`codesign.unrolled`): the Python Gauss-Newton or LM iteration stop
+for stop (same budget ``max_iter``, ``xtol`` and ``stalled`` stops, same status), so the fused
+and the Python step agree to round-off (tests/test_fused.py). One call per step returns the
+input, the sliding variable and a telemetry row; the telemetry columns, the diagnostics points
+and the summary counters are formed from the stacked rows after the run (:meth:`columns`).
+
+C code when a compiler is there (``imsmc.fused_codegen = "auto"``, the default;
+:func:`codesign.compiled.compile_function`: compiled once per problem, ~1 s, into the disk
+cache), else CasADi's virtual machine (``false``), which gives the same iteration.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from codesign.compiled import _FLAGS, CompiledImsmc, c_compiler, compile_function
+from codesign.formulation import formulation_spec
+from codesign.imsmc_setup import ImsmcSetup
+from codesign.problem import FastFunction
+from codesign.solvers import solver_plugin
+from codesign.unrolled import STATUSES
+
+__all__ = ["FusedStep", "fused_reason"]
+
+_USABLE = (STATUSES.index("ok"), STATUSES.index("fixed"))
+_SUBS = ("L", "full", "LG")  # order of the aux status codes; sub code i + 1
+
+
+def fused_reason(setup: ImsmcSetup) -> str | None:
+    """Why the fused step does not apply to this set-up, or ``None`` when it does.
+
+    Parameters
+    ----------
+    setup : ImsmcSetup
+        The IMSMC set-up.
+
+    Returns
+    -------
+    str or None
+        The reason (solver, ``reject``, hard constraints), or ``None``.
+    """
+    cfg = setup.config
+    if cfg.solver not in ("gauss-newton", "lm"):
+        return f"imsmc.solver {cfg.solver!r} has no fused form (gauss-newton, lm)"
+    if cfg.reject:
+        return "imsmc.reject is checked by the Python step"
+    if setup.problem.spec.feasibility_tol is not None:
+        return f"formulation {cfg.formulation!r} has hard constraints, checked by the Python step"
+    if not all(sp.least_squares for sp in setup.problem.subproblems.values()):
+        return f"formulation {cfg.formulation!r} is not least squares"
+    return None
+
+
+#: built step Functions of this process, by problem (a sweep builds a controller per run);
+#: at most _MAX_BUILT, the oldest dropped first
+_BUILT: dict[tuple[Any, ...], tuple[ca.Function, dict[str, slice]]] = {}
+_MAX_BUILT = 32
+
+
+def _built(setup: ImsmcSetup, codegen: bool | None) -> tuple[ca.Function, dict[str, slice]]:
+    """The step Function (C or VM) and its ``yc`` rows for this problem, built once per process:
+    the key holds everything the Function depends on (nominal model, config, the formulation
+    and solver plug-ins by identity, the code form)."""
+    m, cfg = setup.model, setup.config
+    compact = codegen is not False and c_compiler() is not None
+    key = (
+        *(a.tobytes() + repr(a.shape).encode() for a in (m.A, m.B, m.D, m.E, m.rf.T)),
+        repr(sorted((k, v) for k, v in vars(cfg).items() if k != "G0")),
+        id(formulation_spec(cfg.formulation)), id(solver_plugin(cfg.solver)), codegen, compact,
+    )
+    if key not in _BUILT:
+        law = CompiledImsmc(m, cfg, 1, codegen=codegen, exact=True, setup=setup, compact=compact)
+        nx = setup.layout.nx
+        rows = {k: slice(v.start - nx, v.stop - nx) for k, v in law.rows.items() if k != "x"}
+        if len(_BUILT) >= _MAX_BUILT:
+            del _BUILT[next(iter(_BUILT))]
+        _BUILT[key] = (compile_function(law.controller_step, codegen), rows)
+    return _BUILT[key]
+
+
+class FusedStep:
+    """One compiled call per step (module docstring).
+
+    Parameters
+    ----------
+    setup : ImsmcSetup
+        The set-up the Python step uses too.
+    codegen : bool or None
+        C code: None (the default) when a compiler exists, True required, False the CasADi VM.
+    """
+
+    def __init__(self, setup: ImsmcSetup, codegen: bool | None = None) -> None:
+        lay = self.layout = setup.layout
+        self.function, self.rows = _built(setup, codegen)
+        self._fn = FastFunction(self.function)
+        nx, nu = lay.nx, lay.nu
+        rows = self.rows
+        self._u, self._s = rows["u"], rows["s"]
+        self._z0 = np.concatenate(
+            [np.zeros(2 * nx * lay.N + nu * lay.N), setup.w0, np.zeros(2 * nu), [1.0]]
+        )
+        self._sl_w = slice(2 * nx * lay.N + nu * lay.N, 2 * nx * lay.N + nu * lay.N + lay.nw)
+        self.w0 = setup.w0
+        self.reset()
+
+    def reset(self) -> None:
+        """Empty data table, ``w = w0``, no rows."""
+        self._zc = self._z0.copy()
+        self._rows: list[np.ndarray] = []
+        self._aux: list[np.ndarray] = []
+        self._us: list[float] = []
+
+    @property
+    def w(self) -> np.ndarray:
+        """The decision vector ``(L, G, μ0)`` after the last step."""
+        return self._zc[self._sl_w]
+
+    @property
+    def steps(self) -> int:
+        """Steps taken since :meth:`reset`."""
+        return len(self._rows)
+
+    def step(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One step of Algorithm 1.
+
+        Parameters
+        ----------
+        x : numpy.ndarray
+            The measured state x(k).
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            ``(u(k), s(k))``.
+        """
+        t0 = time.perf_counter()
+        zc, yc, aux = self._fn(self._zc, x)
+        self._us.append((time.perf_counter() - t0) * 1e6)
+        self._zc[:] = zc
+        row = yc.copy()
+        self._rows.append(row)
+        self._aux.append(aux.copy())
+        return row[self._u], row[self._s]
+
+    def columns(self) -> tuple[dict[str, list[Any]], dict[str, Any]]:
+        """The Python step's telemetry columns and summary counters, from the stacked rows.
+
+        Returns
+        -------
+        tuple of dict
+            ``(columns, counters)``: the columns of :class:`codesign.controllers.imsmc.
+            ImsmcController` but the diagnostics; counters ``counts``, ``status``, ``iters``,
+            ``max_abs_G``, ``max_abs_G_tried``, ``max_G_norm`` and the diagnostics points.
+        """
+        lay, r = self.layout, self.rows
+        Y = np.array(self._rows).reshape(len(self._rows), -1)
+        A = np.array(self._aux).reshape(len(self._aux), -1)
+        flag = {f: Y[:, r[f].start] for f in _FLAGS}
+        G, L, varpi = Y[:, r["G"]], Y[:, r["L"]], Y[:, r["varpi"]]
+        codes3 = A[:, :3]
+        bad = (codes3 >= 0) & ~np.isin(codes3, _USABLE)
+        status = ["ok"] * len(A)
+        for k in np.flatnonzero(bad.any(axis=1)):
+            status[k] = self._status(codes3[k])
+        cols: dict[str, list[Any]] = {"mu0_raw": flag["mu0_raw"].tolist(), "mu0": flag["mu0"].tolist()}
+        cols.update({f"G{i + 1}": G[:, i].tolist() for i in range(lay.nG)})
+        cols.update({f"L{i + 1}": L[:, i].tolist() for i in range(lay.N)})
+        cols["J"] = flag["J"].tolist()
+        cols["iters"] = [int(v) for v in flag["iters"]]
+        cols["opt"] = flag["opt"].tolist()
+        cols["status"] = status
+        cols["in_band"] = [int(v) for v in flag["in_band"]]
+        cols["fallback"] = [int(v) for v in flag["fallback"]]
+        cols.update({f"varpi{i + 1}": varpi[:, i].tolist() for i in range(lay.nu)})
+        cols["solve_us"] = list(self._us)
+        counts = {
+            "fallback_steps": int(flag["fallback"].sum()),
+            "in_band_steps": int(flag["in_band"].sum()),
+            "mu0_clipped_steps": int(flag["clipped"].sum()),
+            "resolve_steps": int(flag["resolved"].sum()),
+        }
+        w = np.concatenate([L, G, flag["mu0"][:, None]], axis=1)  # the w each step used
+        nw, n_codes = lay.nw, 3
+        codes, sub_code = A[:, :n_codes], A[:, n_codes].astype(int)
+        # no finite point: the last sub-problem run (L in the band, LG if re-solved), at w
+        last = np.where(codes[:, 0] >= 0, 0, np.where(codes[:, 2] >= 0, 2, 1))
+        found = sub_code > 0
+        W_at = np.where(found[:, None], A[:, n_codes + 1 : n_codes + 1 + nw], w)
+        subs = [_SUBS[i] for i in np.where(found, sub_code - 1, last)]
+        sq = np.einsum("ij,ij->i", G, G)  # the row of the largest ‖G‖, then numpy's own norm of it
+        extra = {
+            "counts": counts,
+            "status": Counter(status),
+            "iters": int(flag["iters"].sum()),
+            "max_abs_G": float(np.abs(G).max()) if G.size else 0.0,
+            "max_abs_G_tried": float(flag["G_tried"].max()) if G.size else 0.0,
+            "max_G_norm": float(np.linalg.norm(G[int(np.argmax(sq))])) if G.size else 0.0,
+            "points": (subs, W_at, A[:, n_codes + 1 + nw :], w),
+        }
+        return cols, extra
+
+    @staticmethod
+    def _status(codes: np.ndarray) -> str:
+        """``ok`` or ``<sub>:<status>`` of the first solve that is not usable (Python's rule)."""
+        for i in (0, 1, 2):  # L (in the band), or full then LG
+            c = int(codes[i])
+            if c >= 0 and c not in _USABLE:
+                return f"{_SUBS[i]}:{STATUSES[c]}"
+        return "ok"
