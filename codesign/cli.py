@@ -10,12 +10,20 @@ from __future__ import annotations
 import argparse
 import importlib
 import pkgutil
+import signal
 import sys
 import warnings
 from collections.abc import Sequence
 
 from codesign import limits
-from codesign.errors import CodesignError, Terminated, terminate_as_exception
+from codesign.errors import (
+    SIGNAL_EXIT,
+    CodesignError,
+    Terminated,
+    check_signal,
+    received_signal,
+    terminate_as_exception,
+)
 
 __all__ = ["main", "build_parser"]
 
@@ -62,21 +70,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     warnings.showwarning = _warning_line
     try:
-        limits.configure(getattr(args, "limits", None) or ())
         with terminate_as_exception():
-            return int(args._main(args) or 0)
+            limits.configure(getattr(args, "limits", None) or ())
+            code = int(args._main(args) or 0)
+        if received_signal() is not None and code not in (130, 143):
+            check_signal()  # the interrupt was swallowed on the way (an `except Exception`)
+        return code
     except CodesignError as exc:
+        if received_signal() is not None:  # a wrapped interrupt, not the user's error
+            return _signal_exit(received_signal())
         print(f"codesign: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # `codesign … | head`: the reader left, nothing to report
         sys.stderr.close()
         return 0
     except Terminated:
-        print("codesign: terminated (SIGTERM); nothing is left running", file=sys.stderr)
-        return 143
+        return _signal_exit(signal.SIGTERM)
     except KeyboardInterrupt:
-        print("codesign: interrupted", file=sys.stderr)
-        return 130
+        return _signal_exit(signal.SIGINT)
+
+
+def _signal_exit(sig: int | None) -> int:
+    code, line = SIGNAL_EXIT[sig or signal.SIGTERM]
+    print(line, file=sys.stderr)
+    return code
 
 
 if __name__ == "__main__":

@@ -8,7 +8,9 @@ expected, e.g. ``plant.B: expected full column rank (rank 0 < 1 columns)``.
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
+import socket
 import threading
 from collections.abc import Iterator
 
@@ -39,24 +41,110 @@ class Terminated(KeyboardInterrupt):
     temporary folders removed) as for Ctrl-C; the CLI exits 143 with one line."""
 
 
+#: signal → (exit code, the one stderr line of a command it ends)
+SIGNAL_EXIT: dict[int, tuple[int, str]] = {
+    signal.SIGTERM: (143, "codesign: terminated (SIGTERM); nothing is left running"),
+    signal.SIGINT: (130, "codesign: interrupted"),
+}
+#: seconds a signalled command gets to reach Python code, where the handler raises; a main
+#: thread still inside one C call then (a CasADi build or solve: Python runs signal handlers
+#: only between bytecodes) is ended by the watchdog with the same line and exit code
+GRACE_S = 2.0
+#: seconds a command whose handler has raised gets to unwind (finally blocks, stopping workers,
+#: its own line) before the watchdog ends it: CasADi may turn the exception raised inside its
+#: interrupt check into a RuntimeError that an ``except Exception`` swallows
+UNWIND_S = 10.0
+
+_received: list[int] = []  # SIGTERM/SIGINT received within terminate_as_exception, in order
+
+
+def received_signal() -> int | None:
+    """The first SIGTERM or SIGINT received within :func:`terminate_as_exception`.
+
+    Returns
+    -------
+    int or None
+        The signal number, ``None`` if none arrived.
+    """
+    return _received[0] if _received else None
+
+
+def check_signal() -> None:
+    """Raise the interrupt a received signal asked for (:class:`Terminated` for SIGTERM,
+    ``KeyboardInterrupt`` for SIGINT); nothing if none arrived. For code that has just caught
+    an ``Exception`` that may be CasADi's wrapping of that interrupt.
+
+    Returns
+    -------
+    None
+    """
+    sig = received_signal()
+    if sig == signal.SIGTERM:
+        raise Terminated
+    if sig == signal.SIGINT:
+        raise KeyboardInterrupt
+
+
+def _watch(sock: socket.socket, handled: threading.Event, left: threading.Event) -> None:
+    """The watchdog thread: the wakeup fd's bytes are signal numbers, written by Python's C
+    handler at once, even while the main thread is in a C call (CasADi releases the GIL)."""
+    while True:
+        try:
+            data = sock.recv(64)
+        except OSError:
+            return
+        if not data:
+            return  # the block was left, the socket closed
+        sig = next((s for s in data if s in SIGNAL_EXIT), None)
+        if sig is None:
+            continue
+        if handled.wait(GRACE_S) and left.wait(UNWIND_S):
+            return
+        if left.is_set():
+            return
+        code, line = SIGNAL_EXIT[sig]
+        os.write(2, (line + "\n").encode())  # not sys.stderr: its lock may be held
+        os._exit(code)
+
+
 @contextlib.contextmanager
 def terminate_as_exception() -> Iterator[None]:
-    """Within the block (main thread only), SIGTERM raises :class:`Terminated`.
+    """Within the block (main thread only), SIGTERM raises :class:`Terminated` and SIGINT
+    ``KeyboardInterrupt``; a main thread that does not reach Python code within
+    :data:`GRACE_S` seconds of the signal, or does not leave the block :data:`UNWIND_S`
+    seconds after its handler ran, is ended by a watchdog thread with the line and exit code of
+    :data:`SIGNAL_EXIT`.
 
     Returns
     -------
     Iterator of None
-        A context manager; the previous handler is restored on exit.
+        A context manager; the previous handlers and wakeup fd are restored on exit.
     """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    handled, left = threading.Event(), threading.Event()
 
     def handler(signum: int, frame: object) -> None:
-        raise Terminated
+        _received.append(signum)
+        handled.set()
+        raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
 
-    previous = signal.signal(signal.SIGTERM, handler)
+    _received.clear()
+    reader, writer = socket.socketpair()
+    writer.setblocking(False)  # set_wakeup_fd's requirement: a full buffer never blocks the handler
+    previous = {s: signal.signal(s, handler) for s in SIGNAL_EXIT}
+    previous_fd = signal.set_wakeup_fd(writer.fileno(), warn_on_full_buffer=False)
+    watchdog = threading.Thread(target=_watch, args=(reader, handled, left), daemon=True,
+                                name="codesign-signal-watchdog")
+    watchdog.start()
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        left.set()
+        signal.set_wakeup_fd(previous_fd)
+        for s, h in previous.items():
+            signal.signal(s, h)
+        writer.close()  # the watchdog reads EOF and returns
+        watchdog.join(1.0)
+        reader.close()

@@ -40,7 +40,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from codesign.errors import SolverError
+from codesign.errors import SolverError, check_signal
 from codesign.problem import SubProblem
 from codesign.registry import Registry
 
@@ -279,6 +279,7 @@ def timed(
         try:
             res = solve(v0, p)
         except Exception as exc:  # noqa: BLE001 - a failing solver is data for the run, not a crash
+            check_signal()  # CasADi's wrapping of a SIGTERM/Ctrl-C is not a solver failure
             res = SolveResult(
                 v=np.full_like(v0, np.nan),
                 f=math.nan,
