@@ -6,8 +6,15 @@ Problems are sampled over formulation × start (``zero``, ``warm``) × sub-probl
 - ``closed-loop``: the ``(v0, p)`` every solve of a real closed-loop run received (the study's
   Example 1 cases by default, Gauss-Newton, the run's own start), out-of-band steps
   (``full``, ``LG``) and in-band steps (``L``), warm iterates from the warm-start runs;
-- ``random``: random controllable plants (``nx ≤ 8``, ``nu ≤ 3``, ``N ≤ 8``, seeded) with
-  random data windows, the zero or a random warm iterate.
+- ``random``: random controllable plants (``nx ≤ 8``, ``nu ≤ 3``, ``N ≤ 8``, seeded; with
+  ``quick`` ``nx ≤ 4``, ``nu ≤ 2``, ``N ≤ 4``: :data:`RANDOM_SIZES`) with random data windows,
+  the zero or a random warm iterate. A draw a formulation refuses (uncontrollable, over a size
+  limit such as ``certified.lmi``, an infeasible offline design) is drawn again.
+
+Every solve is bounded: IPOPT (and the reference) by :data:`SOLVE_LIMIT_S` seconds of wall
+time (``ipopt.max_wall_time``; a solve that hits it is recorded with IPOPT's status
+``maximum_walltime_exceeded``, a failure), ``sqpmethod``, Gauss-Newton and LM by their
+``max_iter``, the compiled solves by their iteration count.
 
 Per sample and solver: wall time of the solve (median of ``repeat`` calls), iterations,
 final ``f``, ``opt`` (the KKT residual of :mod:`codesign.solvers`; for ``compiled`` and
@@ -27,14 +34,20 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SuitePoint", "SUITE_SOLVERS", "closed_loop_points", "random_points", "run_suite",
-           "suite_table", "suite_arguments"]
+__all__ = ["SuitePoint", "SUITE_SOLVERS", "RANDOM_SIZES", "SOLVE_LIMIT_S", "closed_loop_points",
+           "random_points", "run_suite", "suite_table", "suite_arguments"]
 
 SUITE_SOLVERS = ("ipopt", "sqpmethod", "gauss-newton", "lm", "compiled", "compiled-fixed")
 SUBPROBLEMS = ("full", "LG", "L")
 INITS = ("zero", "warm")
+#: wall-time limit of one IPOPT solve in the suite (a problem here takes milliseconds)
+SOLVE_LIMIT_S = 2.0
 #: the tight reference
-REF_OPTIONS = {"ipopt.tol": 1e-12, "ipopt.max_iter": 1000}
+REF_OPTIONS = {"ipopt.tol": 1e-12, "ipopt.max_iter": 1000, "ipopt.max_wall_time": SOLVE_LIMIT_S}
+#: options of the suite's solvers beyond their defaults: the time limit
+SOLVER_OPTIONS: dict[str, dict[str, Any]] = {"ipopt": {"ipopt.max_wall_time": SOLVE_LIMIT_S}}
+#: largest random plant (nx, nu, N): the issue's sizes, smaller with ``quick``
+RANDOM_SIZES = {"full": (8, 3, 8), "quick": (4, 2, 4)}
 
 
 @dataclass
@@ -75,37 +88,44 @@ def closed_loop_points(study: Any, formulation: str, init: str) -> list[SuitePoi
 MAX_LOOP_STEPS = 200
 
 
-def random_points(formulation: str, init: str, n: int, seed: int) -> list[SuitePoint]:
-    """``n`` problems on random controllable plants (nx 2…8, nu 1…3 ≤ nx − 1, N 1…8), the
-    formulation's sub-problems in turn (at most ``20 n`` draws)."""
+def random_points(formulation: str, inits: Sequence[str], n: int, seed: int,
+                  sizes: tuple[int, int, int] = RANDOM_SIZES["full"]) -> dict[str, list[SuitePoint]]:
+    """``n`` problems on random controllable plants (``nx`` 2…``sizes[0]``, ``nu`` 1…
+    ``min(sizes[1], nx − 1)``, ``N`` 1…``sizes[2]``), the formulation's sub-problems in turn
+    (at most ``20 n`` draws); each problem is built once and started from every init."""
+    from codesign.errors import check_signal
     from codesign.plant import Plant
     from codesign.problem import build_problem
 
+    nx_max, nu_max, n_max = sizes
     rng = np.random.default_rng(seed)
-    out: list[SuitePoint] = []
-    draws = 0
-    while len(out) < n and draws < 20 * n:
+    out: dict[str, list[SuitePoint]] = {i: [] for i in inits}
+    count = draws = 0
+    while count < n and draws < 20 * n:
         draws += 1
-        nx = int(rng.integers(2, 9))
-        nu = int(rng.integers(1, min(3, nx - 1) + 1))
-        N = int(rng.integers(1, 9))
+        nx = int(rng.integers(2, nx_max + 1))
+        nu = int(rng.integers(1, min(nu_max, nx - 1) + 1))
+        N = int(rng.integers(1, n_max + 1))
         A = rng.normal(size=(nx, nx)) / np.sqrt(nx)
         B = np.vstack([np.zeros((nx - nu, nu)), np.eye(nu)])
         try:
             plant = Plant.from_data(A, B, warn=False)
             prob = build_problem(plant.nominal(), N, formulation)
-        except Exception:  # noqa: BLE001 - an uncontrollable or unsupported draw: draw again
+        except Exception:  # noqa: BLE001 - an uncontrollable, refused or unsupported draw: draw again
+            check_signal()  # unless it was CasADi's wrapping of SIGTERM/Ctrl-C
             continue
         lay = prob.layout
         w = lay.pack_w(rng.normal(size=N), 0.5 * rng.normal(size=(nu, lay.n1)), 0.5)
         p = lay.pack_p(rng.normal(size=(nx, N)), rng.normal(size=(nx, N)), rng.normal(size=(nu, N)),
                        rng.normal(size=nu), 0.1 * rng.normal(size=nu), 0.01, w)
         names = [s for s in SUBPROBLEMS if s in prob.subproblems]  # LG only where μ0 is clipped
-        sub_name = names[len(out) % len(names)]
+        sub_name = names[count % len(names)]
         sub = prob.subproblems[sub_name]
-        v0 = sub.restrict(w) if init == "warm" else np.zeros(sub.nv)
-        out.append(SuitePoint(f"random:nx={nx},nu={nu},N={N}", formulation, init, sub_name,
-                              prob, v0, p))
+        for init in inits:
+            v0 = sub.restrict(w) if init == "warm" else np.zeros(sub.nv)
+            out[init].append(SuitePoint(f"random:nx={nx},nu={nu},N={N}", formulation, init, sub_name,
+                                        prob, v0, p))
+        count += 1
     return out
 
 
@@ -128,7 +148,7 @@ def _solve_all(pt: SuitePoint, solvers: Sequence[str], repeat: int, cache: dict,
         key = (id(pt.problem), pt.subproblem, name)
         if key not in cache:
             cache[key] = (pt.problem, _CompiledSolver(sub, COMPILED[name], iters) if name in COMPILED
-                          else make_solver(name, sub, {}))
+                          else make_solver(name, sub, SOLVER_OPTIONS.get(name, {})))
         solver = cache[key][1]
         r = solver.solve(pt.v0, pt.p)
         ns = []
@@ -195,22 +215,27 @@ def run_suite(
     repeat: int = 3,
     seed: int = 11,
     iters: int = COMPILED_ITERS,
+    quick: bool = False,
 ) -> list[dict[str, Any]]:
     """The suite's rows: one per formulation × start × sub-problem × solver, each with its
-    per-sample ``{us, iters, f, opt, gap, status, source, ref}`` and ``median_us``/``p95_us``."""
+    per-sample ``{us, iters, f, opt, gap, status, source, ref}`` and ``median_us``/``p95_us``;
+    ``quick`` draws the random plants up to ``RANDOM_SIZES["quick"]``."""
+    from codesign.errors import check_signal
     from codesign.study import load_study
 
     studies = [load_study(s, warn=False) for s in study_names]
     cache: dict = {}
     rows: list[dict[str, Any]] = []
     for form in formulations:
+        rand_by_init = random_points(form, inits, samples, seed, RANDOM_SIZES["quick" if quick else "full"])
         for init in inits:
             loop_pts = [q for st in studies for q in closed_loop_points(st, form, init)]
-            rand = random_points(form, init, samples, seed)
+            rand = rand_by_init[init]
             for sub in SUBPROBLEMS:
                 pts = _pick(loop_pts, sub, samples) + [q for q in rand if q.subproblem == sub]
                 per: dict[str, list[dict[str, Any]]] = {s: [] for s in solvers}
                 for pt in pts:
+                    check_signal()  # a swallowed SIGTERM/Ctrl-C ends the suite at the next point
                     for name, v in _solve_all(pt, solvers, repeat, cache, iters).items():
                         per[name].append({**v, "source": pt.source})
                 for name in solvers:

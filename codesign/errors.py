@@ -11,8 +11,10 @@ import contextlib
 import os
 import signal
 import socket
+import sys
 import threading
 from collections.abc import Iterator
+from typing import Any, TextIO
 
 
 class CodesignError(Exception):
@@ -85,6 +87,30 @@ def check_signal() -> None:
         raise KeyboardInterrupt
 
 
+class _QuietInterrupts:
+    """``sys.stderr`` once a signal arrived: CasADi reports the interrupt it caught inside a
+    solve as a warning line (``KeyboardInterruptException``), written in pieces; whole lines
+    are passed on except that one, so the command's own line is the only one."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self.stream, self.pending = stream, ""
+
+    def write(self, text: str) -> int:
+        self.pending += text
+        *lines, self.pending = self.pending.split("\n")
+        for line in lines:
+            if not (line.startswith("CasADi - ") and "KeyboardInterruptException" in line):
+                self.stream.write(line + "\n")
+        return len(text)
+
+    def close_line(self) -> None:
+        if self.pending:
+            self.write("\n")
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.stream, name)
+
+
 def _watch(sock: socket.socket, handled: threading.Event, left: threading.Event) -> None:
     """The watchdog thread: the wakeup fd's bytes are signal numbers, written by Python's C
     handler at once, even while the main thread is in a C call (CasADi releases the GIL)."""
@@ -125,9 +151,12 @@ def terminate_as_exception() -> Iterator[None]:
         return
     handled, left = threading.Event(), threading.Event()
 
+    quiet = _QuietInterrupts(sys.stderr)
+
     def handler(signum: int, frame: object) -> None:
         _received.append(signum)
         handled.set()
+        sys.stderr = quiet  # type: ignore[assignment]
         raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
 
     _received.clear()
@@ -142,6 +171,9 @@ def terminate_as_exception() -> Iterator[None]:
         yield
     finally:
         left.set()
+        if sys.stderr is quiet:
+            quiet.close_line()
+            sys.stderr = quiet.stream
         signal.set_wakeup_fd(previous_fd)
         for s, h in previous.items():
             signal.signal(s, h)

@@ -27,6 +27,7 @@ DEFAULTS: dict[str, int] = {
     "phi0": 1_000,
     "samples": 200_000_000,
     "ensemble": 1_000,
+    "certified.lmi": 9,
 }
 
 #: name → what it bounds (docs/reliability.md lists these)
@@ -38,6 +39,8 @@ DOCS: dict[str, str] = {
     "phi0": "φ̂(0) values of one `codesign mfac-phi0`",
     "samples": "steps × controllers of one study, all trajectories are kept in memory",
     "ensemble": "members of one `--ensemble`, each a full run per controller",
+    "certified.lmi": "size 2(nx - nu) + ne of the certified formulation's LMI, whose leading minors "
+    "are cofactor expansions: 9 builds in about 10 s, 11 in minutes",
 }
 
 

@@ -25,6 +25,7 @@ import numpy as np
 
 from codesign.errors import DesignError
 from codesign.formulation import register_formulation
+from codesign.limits import check
 from codesign.params import is_str, nonnegative, one_of, param
 from codesign.plant import NominalModel
 from codesign.problem import ProblemSpec, SymbolicContext
@@ -65,7 +66,10 @@ def lmi_of_G(model: NominalModel, design: SurfaceDesign, G: ca.SX) -> ca.SX:
 )
 def build(ctx: SymbolicContext) -> ProblemSpec:
     pr = ctx.params
-    design = fixed_design(ctx.model, pr)
+    m = ctx.model
+    # before the LMI design: ca.det expands cofactors, its cost grows factorially with the size
+    check("certified.lmi", 2 * (m.nx - m.nu) + m.E.shape[0], "imsmc.formulation")
+    design = fixed_design(m, pr)
     M = lmi_of_G(ctx.model, design, ctx.G)
     n = M.shape[0]
     Nmat = -M - pr.margin * ca.SX.eye(n)

@@ -16,7 +16,7 @@ HELP = "benchmark the per-step solvers on a problem suite, the closed loop and t
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true",
-                   help="fewer samples, 1,000 Monte Carlo runs, fewer sizes (< 60 s)")
+                   help="fewer samples, 1,000 Monte Carlo runs, smaller sizes and random plants (< 2 min)")
     p.add_argument("--json", type=Path, metavar="FILE", help="also write every number to FILE")
     p.add_argument("--out", type=Path, metavar="DIR",
                    help="write bench.json and the suite's figures (work-precision, iterations, "
@@ -51,7 +51,7 @@ def main(args: argparse.Namespace) -> int:
     if args.out is not None:
         check_out(args.out, force=args.force)
     progress("benchmarking the problem suite…")
-    suite = run_suite(**suite_args, repeat=1 if args.quick else 3)
+    suite = run_suite(**suite_args, repeat=1 if args.quick else 3, quick=args.quick)
     if args.suite_only:
         report = BenchReport(suite, {}, {}, provenance(), args.quick)
     else:

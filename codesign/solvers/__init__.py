@@ -279,7 +279,6 @@ def timed(
         try:
             res = solve(v0, p)
         except Exception as exc:  # noqa: BLE001 - a failing solver is data for the run, not a crash
-            check_signal()  # CasADi's wrapping of a SIGTERM/Ctrl-C is not a solver failure
             res = SolveResult(
                 v=np.full_like(v0, np.nan),
                 f=math.nan,
@@ -287,6 +286,9 @@ def timed(
                 status="error",
                 message=f"{type(exc).__name__}: {exc}",
             )
+        # a SIGTERM/Ctrl-C CasADi caught (RuntimeError, or IPOPT's NonIpopt_Exception_Thrown) is not
+        # a failed solve: raise it
+        check_signal()
         res.time_s = time.perf_counter() - t0
         if res.status != "error" and not (math.isfinite(res.f) and np.isfinite(res.v).all()):
             res.status = "nonfinite"
