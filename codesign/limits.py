@@ -27,7 +27,7 @@ DEFAULTS: dict[str, int] = {
     "phi0": 1_000,
     "samples": 200_000_000,
     "ensemble": 1_000,
-    "certified.lmi": 9,
+    "certified.lmi": 7,
 }
 
 #: name → what it bounds (docs/reliability.md lists these)
@@ -40,7 +40,7 @@ DOCS: dict[str, str] = {
     "samples": "steps × controllers of one study, all trajectories are kept in memory",
     "ensemble": "members of one `--ensemble`, each a full run per controller",
     "certified.lmi": "size 2(nx - nu) + ne of the certified formulation's LMI, whose leading minors "
-    "are cofactor expansions: 9 builds in about 10 s, 11 in minutes",
+    "are cofactor expansions: 7 solves in 0.4 ms an iteration, 9 in 50 ms, 11 builds for minutes",
 }
 
 

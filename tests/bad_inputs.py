@@ -328,7 +328,12 @@ CATALOGUE: tuple[BadInput, ...] = (
          category=RANGES),
     _run("example1-case1", "--limit", "bogus=1",
          message="--limit: expected NAME=VALUE with NAME one of steps, states, imsmc.N, runs, phi0, samples, "
-         "ensemble, got 'bogus=1'", category=LIMITS),
+         "ensemble, certified.lmi, got 'bogus=1'", category=LIMITS),
+    _run("example1-case1", "--controllers", "imsmc", "--set", "imsmc.formulation=certified",
+         "--limit", "certified.lmi=4",
+         message="imsmc.formulation: expected at most 4 (size 2(nx - nu) + ne of the certified formulation's LMI, "
+         "whose leading minors are cofactor expansions: 7 solves in 0.4 ms an iteration, 9 in 50 ms, 11 builds for "
+         "minutes; raise with --limit certified.lmi=N), got 5", category=LIMITS),
     BadInput(LIMITS, ("sweep", "example1-case1", "--store", "{tmp}/s.db", "--delta", "0:1:1000000000"),
              "sweep: expected at most 100,000 (runs of one sweep; raise with --limit runs=N), got 3,000,000,000"),
     BadInput(LIMITS, ("mfac-phi0", "--phi0", "1:2:100000000", "--out", "{tmp}/out"),

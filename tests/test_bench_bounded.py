@@ -66,7 +66,7 @@ def test_certified_refuses_a_large_lmi_before_any_work(monkeypatch: pytest.Monke
     plant = Plant.from_data(A, B, warn=False)
     with pytest.raises(ConfigError) as exc:
         build_problem(plant.nominal(), 2, "certified")
-    assert str(exc.value).startswith("imsmc.formulation: expected at most 9 (")
+    assert str(exc.value).startswith("imsmc.formulation: expected at most 7 (")
     assert "raise with --limit certified.lmi=N), got 15" in str(exc.value)
 
 
