@@ -220,7 +220,6 @@ def run_suite(
     """The suite's rows: one per formulation × start × sub-problem × solver, each with its
     per-sample ``{us, iters, f, opt, gap, status, source, ref}`` and ``median_us``/``p95_us``;
     ``quick`` draws the random plants up to ``RANDOM_SIZES["quick"]``."""
-    from codesign.errors import check_signal
     from codesign.study import load_study
 
     studies = [load_study(s, warn=False) for s in study_names]
@@ -235,7 +234,6 @@ def run_suite(
                 pts = _pick(loop_pts, sub, samples) + [q for q in rand if q.subproblem == sub]
                 per: dict[str, list[dict[str, Any]]] = {s: [] for s in solvers}
                 for pt in pts:
-                    check_signal()  # a swallowed SIGTERM/Ctrl-C ends the suite at the next point
                     for name, v in _solve_all(pt, solvers, repeat, cache, iters).items():
                         per[name].append({**v, "source": pt.source})
                 for name in solvers:

@@ -85,6 +85,31 @@ def test_ipopt_in_the_suite_has_a_wall_time_limit_recorded_as_a_failure() -> Non
 # --- signals ---------------------------------------------------------------------------------
 
 
+@pytest.mark.parametrize("caught_as", ["RuntimeError", "status"])
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_an_interrupt_casadi_catches_inside_a_solve_is_raised_not_recorded(sig: int, caught_as: str) -> None:
+    """What CasADi does with the handler's exception inside its interrupt check (measured:
+    sqpmethod raises RuntimeError('...KeyboardInterrupt'), IPOPT returns
+    NonIpopt_Exception_Thrown): the solver wrapper raises the signal's interrupt instead of
+    recording a failed solve that the run would carry on after."""
+    from codesign.errors import Terminated, terminate_as_exception
+    from codesign.solvers import SolveResult, timed
+
+    def solve(v0: np.ndarray, p: np.ndarray) -> SolveResult:
+        try:
+            os.kill(os.getpid(), sig)
+            time.sleep(1.0)  # the handler raises here
+        except KeyboardInterrupt:
+            if caught_as == "RuntimeError":
+                raise RuntimeError("Error in Function::call for 's' [Sqpmethod]: KeyboardInterrupt") from None
+            return SolveResult(v=v0, f=1.0, iters=3, status="nonipopt_exception_thrown")
+        raise AssertionError("the handler did not run")
+
+    want = Terminated if sig == signal.SIGTERM else KeyboardInterrupt
+    with pytest.raises(want), terminate_as_exception():
+        timed(solve)(np.zeros(2), np.zeros(1))
+
+
 def _env() -> dict[str, str]:
     return {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
 
@@ -100,16 +125,15 @@ def _descendants(pid: int) -> list[int]:
     return out
 
 
-def _signal_after(proc: subprocess.Popen, ready: str, sig: int, settle: float) -> tuple[int, float, str]:
+def _signal_after(proc: subprocess.Popen, ready: str, sig: int, settle: float) -> tuple[int, str]:
     """Wait for the line ``ready`` on stderr, ``settle`` seconds more, send ``sig``; the exit
-    code, seconds from the signal to the exit, the rest of stderr."""
+    code (within 30 s) and the rest of stderr."""
     assert proc.stderr is not None
     deadline = time.monotonic() + 120
     while ready not in proc.stderr.readline():
         assert proc.poll() is None and time.monotonic() < deadline, "never got to work"
     time.sleep(settle)
     family = _descendants(proc.pid)
-    t0 = time.monotonic()
     proc.send_signal(sig)
     try:
         code = proc.wait(timeout=30)
@@ -117,14 +141,36 @@ def _signal_after(proc: subprocess.Popen, ready: str, sig: int, settle: float) -
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    took = time.monotonic() - t0
     from test_hardening import _alive
 
     deadline = time.monotonic() + 5
     while any(_alive(p) for p in family) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not [p for p in family if _alive(p)], "a child outlived the bench"
-    return code, took, proc.stderr.read()
+    return code, proc.stderr.read()
+
+
+@pytest.mark.parametrize("outcome", ["returns 0", "one-line error"])
+def test_a_command_that_swallowed_the_signal_still_exits_with_its_code(
+    outcome: str, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A command whose ``except Exception`` ate the interrupt (or turned it into a one-line
+    error, as ``build_problem`` does with a plug-in's exception) ends with 143 and the one line."""
+    import codesign.commands.formulations as cmd
+    from codesign.cli import main
+
+    def swallow(args: object) -> int:
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1.0)
+        except KeyboardInterrupt:
+            if outcome == "one-line error":
+                raise ConfigError("formulation 'x'", "build() raised RuntimeError: KeyboardInterrupt") from None
+        return 0
+
+    monkeypatch.setattr(cmd, "main", swallow)
+    assert main(["formulations"]) == 143
+    assert capsys.readouterr().err.strip().splitlines() == [SIGNAL_EXIT[signal.SIGTERM][1]]
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc for child processes")
@@ -132,11 +178,10 @@ def _signal_after(proc: subprocess.Popen, ready: str, sig: int, settle: float) -
 def test_a_signal_ends_the_bench_with_its_code_and_one_line(sig: int) -> None:
     cmd = [sys.executable, "-m", "codesign.cli", "bench", "--quick", "--samples", "2"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=_env())
-    code, took, err = _signal_after(proc, "benchmarking the problem suite", sig, 1.0)
+    code, err = _signal_after(proc, "benchmarking the problem suite", sig, 1.0)
     want_code, want_line = SIGNAL_EXIT[sig]
     assert code == want_code, err
     assert err.strip().splitlines() == [want_line], err
-    assert took < 30  # a bound, not a timing: the wait above would have raised
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
