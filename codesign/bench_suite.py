@@ -287,7 +287,8 @@ def suite_arguments(study: str, formulation: str, init: str, solvers: str, sampl
     samples
         Closed-loop samples per cell, 1…100.
     iters
-        Iterations of ``compiled-fixed``, ≥ 1.
+        Iterations of ``compiled-fixed`` (and of the bench's compiled cases), 1 … the ``iters``
+        limit.
 
     Returns
     -------
@@ -296,11 +297,13 @@ def suite_arguments(study: str, formulation: str, init: str, solvers: str, sampl
     """
     from codesign.errors import ConfigError, SolverError
     from codesign.formulation import formulation_spec
+    from codesign.limits import check
     from codesign.solvers import solver_plugin
     from codesign.study import load_study
 
     if iters < 1:
         raise ConfigError("--iters", f"expected an integer >= 1, got {iters}")
+    check("iters", iters, "--iters")
     if not 1 <= samples <= 100:
         raise ConfigError("--samples", f"expected an integer in 1..100, got {samples}")
     inits = _names(init)

@@ -28,6 +28,7 @@ DEFAULTS: dict[str, int] = {
     "samples": 200_000_000,
     "ensemble": 1_000,
     "certified.lmi": 7,
+    "iters": 1_000,
 }
 
 #: name → what it bounds (docs/reliability.md lists these)
@@ -41,6 +42,8 @@ DOCS: dict[str, str] = {
     "ensemble": "members of one `--ensemble`, each a full run per controller",
     "certified.lmi": "size 2(nx - nu) + ne of the certified formulation's LMI, whose leading minors "
     "are cofactor expansions: 7 solves in 0.4 ms an iteration, 9 in 50 ms, 11 builds for minutes",
+    "iters": "Gauss-Newton iterations unrolled into one compiled solve of `codesign bench --iters`, "
+    "its graph and C code grow with them",
 }
 
 

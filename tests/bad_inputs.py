@@ -328,7 +328,10 @@ CATALOGUE: tuple[BadInput, ...] = (
          category=RANGES),
     _run("example1-case1", "--limit", "bogus=1",
          message="--limit: expected NAME=VALUE with NAME one of steps, states, imsmc.N, runs, phi0, samples, "
-         "ensemble, certified.lmi, got 'bogus=1'", category=LIMITS),
+         "ensemble, certified.lmi, iters, got 'bogus=1'", category=LIMITS),
+    BadInput(LIMITS, ("bench", "--quick", "--iters", "100000"),
+             "--iters: expected at most 1,000 (Gauss-Newton iterations unrolled into one compiled solve of "
+             "`codesign bench --iters`, its graph and C code grow with them; raise with --limit iters=N), got 100,000"),
     _run("example1-case1", "--controllers", "imsmc", "--set", "imsmc.formulation=certified",
          "--limit", "certified.lmi=4",
          message="imsmc.formulation: expected at most 4 (size 2(nx - nu) + ne of the certified formulation's LMI, "

@@ -8,7 +8,7 @@ import argparse
 import json
 from pathlib import Path
 
-from codesign.commands.common import progress
+from codesign.commands.common import add_limit_argument, progress
 
 NAME = "bench"
 HELP = "benchmark the per-step solvers on a problem suite, the closed loop and the Monte Carlo"
@@ -36,6 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--samples", type=int, default=4,
                    help="closed-loop samples per formulation x start x sub-problem (1..100)")
     p.add_argument("--suite-only", action="store_true", help="only the problem suite")
+    add_limit_argument(p)
 
 
 def main(args: argparse.Namespace) -> int:

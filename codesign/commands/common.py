@@ -15,9 +15,14 @@ def add_study_arguments(p: argparse.ArgumentParser, study_required: bool = True)
                    help="built-in study name or a TOML file")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a study field by dotted path (repeatable), e.g. robust.mu0=0.2")
+    add_limit_argument(p)
+
+
+def add_limit_argument(p: argparse.ArgumentParser) -> None:
+    from codesign.limits import DEFAULTS
+
     p.add_argument("--limit", dest="limits", action="append", default=[], metavar="NAME=N",
-                   help="raise a size limit (repeatable): steps, states, imsmc.N, runs, phi0, samples, ensemble "
-                   "(docs/reliability.md)")
+                   help=f"raise a size limit (repeatable): {', '.join(DEFAULTS)} (docs/reliability.md)")
 
 
 def controller_list(text: str | None) -> list[str] | None:
