@@ -8,7 +8,7 @@ import argparse
 import json
 from pathlib import Path
 
-from codesign.commands.common import progress
+from codesign.commands.common import add_limit_argument, progress
 
 NAME = "bench"
 HELP = "benchmark the per-step solvers on a problem suite, the closed loop and the Monte Carlo"
@@ -16,7 +16,7 @@ HELP = "benchmark the per-step solvers on a problem suite, the closed loop and t
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true",
-                   help="fewer samples, 1,000 Monte Carlo runs, fewer sizes (< 60 s)")
+                   help="fewer samples, 1,000 Monte Carlo runs, smaller sizes and random plants (< 2 min)")
     p.add_argument("--json", type=Path, metavar="FILE", help="also write every number to FILE")
     p.add_argument("--out", type=Path, metavar="DIR",
                    help="write bench.json and the suite's figures (work-precision, iterations, "
@@ -36,6 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--samples", type=int, default=4,
                    help="closed-loop samples per formulation x start x sub-problem (1..100)")
     p.add_argument("--suite-only", action="store_true", help="only the problem suite")
+    add_limit_argument(p)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -51,7 +52,7 @@ def main(args: argparse.Namespace) -> int:
     if args.out is not None:
         check_out(args.out, force=args.force)
     progress("benchmarking the problem suite…")
-    suite = run_suite(**suite_args, repeat=1 if args.quick else 3)
+    suite = run_suite(**suite_args, repeat=1 if args.quick else 3, quick=args.quick)
     if args.suite_only:
         report = BenchReport(suite, {}, {}, provenance(), args.quick)
     else:

@@ -40,7 +40,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from codesign.errors import SolverError
+from codesign.errors import SolverError, check_signal
 from codesign.problem import SubProblem
 from codesign.registry import Registry
 
@@ -286,6 +286,9 @@ def timed(
                 status="error",
                 message=f"{type(exc).__name__}: {exc}",
             )
+        # a SIGTERM/Ctrl-C CasADi caught (RuntimeError, or IPOPT's NonIpopt_Exception_Thrown) is not
+        # a failed solve: raise it
+        check_signal()
         res.time_s = time.perf_counter() - t0
         if res.status != "error" and not (math.isfinite(res.f) and np.isfinite(res.v).all()):
             res.status = "nonfinite"
