@@ -20,7 +20,6 @@ from codesign.errors import (
     SIGNAL_EXIT,
     CodesignError,
     Terminated,
-    check_signal,
     received_signal,
     terminate_as_exception,
 )
@@ -74,7 +73,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             limits.configure(getattr(args, "limits", None) or ())
             code = int(args._main(args) or 0)
         if received_signal() is not None and code not in (130, 143):
-            check_signal()  # the interrupt was swallowed on the way (an `except Exception`)
+            return _signal_exit(received_signal())  # swallowed on the way (an `except Exception`)
         return code
     except CodesignError as exc:
         if received_signal() is not None:  # a wrapped interrupt, not the user's error

@@ -58,6 +58,7 @@ GRACE_S = 2.0
 UNWIND_S = 10.0
 
 _received: list[int] = []  # SIGTERM/SIGINT received within terminate_as_exception, in order
+_inside: list[bool] = []  # one entry per open terminate_as_exception block
 
 
 def received_signal() -> int | None:
@@ -74,12 +75,16 @@ def received_signal() -> int | None:
 def check_signal() -> None:
     """Raise the interrupt a received signal asked for (:class:`Terminated` for SIGTERM,
     ``KeyboardInterrupt`` for SIGINT); nothing if none arrived. For code that has just caught
-    an ``Exception`` that may be CasADi's wrapping of that interrupt.
+    an ``Exception`` that may be CasADi's wrapping of that interrupt. Outside a
+    :func:`terminate_as_exception` block nothing is raised: a signal of an earlier, finished
+    block (a command run in-process) does not interrupt later library calls.
 
     Returns
     -------
     None
     """
+    if not _inside:
+        return
     sig = received_signal()
     if sig == signal.SIGTERM:
         raise Terminated
@@ -167,9 +172,11 @@ def terminate_as_exception() -> Iterator[None]:
     watchdog = threading.Thread(target=_watch, args=(reader, handled, left), daemon=True,
                                 name="codesign-signal-watchdog")
     watchdog.start()
+    _inside.append(True)
     try:
         yield
     finally:
+        _inside.pop()
         left.set()
         if sys.stderr is quiet:
             quiet.close_line()

@@ -211,3 +211,17 @@ def test_a_signal_ends_a_command_stuck_in_one_long_casadi_call(sig: int) -> None
     want_code, want_line = SIGNAL_EXIT[sig]
     err = proc.stderr.read() if proc.stderr else ""
     assert code == want_code and err.strip().splitlines() == [want_line], err
+
+
+def test_a_finished_block_does_not_interrupt_later_library_calls() -> None:
+    """A signal received inside one block (a command run in-process) is not raised again by
+    the solver wrapper's check after the block: only an open block re-raises."""
+    from codesign.errors import Terminated, check_signal, terminate_as_exception
+
+    with pytest.raises(Terminated), terminate_as_exception():
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(1.0)
+    check_signal()  # nothing: no block is open
+    with pytest.raises(Terminated), terminate_as_exception():
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(1.0)
