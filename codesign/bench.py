@@ -33,6 +33,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from codesign.bench_marginal import bench_marginal, marginal_ratios
 from codesign.tables import md_cell
 
 __all__ = ["Timing", "BenchReport", "time_calls", "flop_count", "run_bench", "format_table"]
@@ -327,10 +328,15 @@ def run_bench(quick: bool = False, iters: int = 2) -> BenchReport:
         mc = bench_mc(study, 1000 if quick else 10000)
         scaling = bench_scaling(quick, 10 if quick else 50)
         ari = arithmetic(study, iters)
+        marginal = bench_marginal(study, 3 if quick else 9)
+    ratios = marginal_ratios(marginal)
     by = {(t.group, t.name): t for t in [*step, *loop, mc, *scaling]}
     ipopt_step, ipopt_loop = by[("step", "ipopt")].median_us, by[("loop", "ipopt")].median_us
     rows = [t.row(ipopt_step) for t in step] + [t.row(ipopt_loop) for t in loop]
     rows += [mc.row(None)] + [t.row(None) for t in scaling]
+    for m in marginal:  # per closed-loop step; the ratio is to IPOPT with the same diagnostics
+        row = Timing("marginal", m.name, m.ns, m.iterations, note=m.note).row(None)
+        rows.append({**row, "ratio_to_ipopt": ratios[m.name]})
     mc_s = mc.ns[0] / 1e9 if mc.ns else float("nan")
     runs = 1000 if quick else 10000
     loop_c = by[("loop", "compiled")] if ("loop", "compiled") in by else by[("loop", "compiled-vm")]
@@ -339,6 +345,10 @@ def run_bench(quick: bool = False, iters: int = 2) -> BenchReport:
         "gn_step_vs_ipopt": {"ratio": ipopt_step / gn_step, "target": 30},
         "compiled_loop_vs_ipopt_loop": {"ratio": ipopt_loop / loop_c.median_us, "target": 500},
         "mc_10000_s": {"seconds": mc_s * 10000 / runs, "measured_runs": runs, "target": 60},
+        "closed_loop_marginal_ipopt_over_gn": {
+            "ratio": ratios["gauss-newton"], "no_diagnostics": ratios["gauss-newton, no diagnostics"],
+            "target": 30,
+        },
     }
     ari["gn_step_limit_us"] = ari["ops_solve_full"] / 1e3
     ari["gn_step_measured_over_limit"] = gn_step / ari["gn_step_limit_us"]
@@ -349,6 +359,9 @@ def run_bench(quick: bool = False, iters: int = 2) -> BenchReport:
     ari["loop_step_limit_us"] = ari["ops_step_mean_example1"] / 1e3
     ari["compiled_loop_step_us"] = per_step
     ari["compiled_loop_measured_over_limit"] = per_step / ari["loop_step_limit_us"]
+    gn_marginal = next(m.median_us for m in marginal if m.name == "gauss-newton")
+    ari["gn_marginal_step_us"] = gn_marginal
+    ari["gn_marginal_measured_over_limit"] = gn_marginal / ari["loop_step_limit_us"]
     return BenchReport(rows, targets, ari, provenance(), quick)
 
 
@@ -368,6 +381,11 @@ def format_table(report: BenchReport) -> str:
         f"- per-step gauss-newton vs IPOPT: {t['gn_step_vs_ipopt']['ratio']:.1f}× (target ≥ 30×)",
         f"- compiled 200-step loop vs IPOPT Python loop: "
         f"{t['compiled_loop_vs_ipopt_loop']['ratio']:.0f}× (target ≥ 500×)",
+        f"- closed-loop marginal cost per step, IPOPT / Gauss-Newton (default options): "
+        f"{t['closed_loop_marginal_ipopt_over_gn']['ratio']:.1f}× "
+        f"({t['closed_loop_marginal_ipopt_over_gn']['no_diagnostics']:.1f}× without diagnostics; "
+        f"target ≥ 30×); Gauss-Newton's step {a['gn_marginal_step_us']:.1f} µs, "
+        f"{a['gn_marginal_measured_over_limit']:.0f}× the step's arithmetic",
         f"- 10,000-run compiled Monte Carlo: {t['mc_10000_s']['seconds']:.1f} s "
         f"(measured on {t['mc_10000_s']['measured_runs']} runs; target < 60 s)",
         f"- arithmetic limit ({a['limit_note']}): one full solve {a['ops_solve_full']} ops = "

@@ -10,14 +10,14 @@ setting (issue 14's target: IPOPT over Gauss-Newton ≥ 30× with default option
 
 from __future__ import annotations
 
+import math
 import time
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from codesign.bench import Timing
-
-__all__ = ["CONFIGS", "bench_marginal", "marginal_ratios"]
+__all__ = ["CONFIGS", "Marginal", "bench_marginal", "marginal_ratios"]
 
 #: (name, imsmc parameters, note): the default Gauss-Newton step (fused, C when a compiler
 #: is found), the same in CasADi's VM, the Python step, LM, IPOPT — each with and without the
@@ -31,7 +31,22 @@ CONFIGS: tuple[tuple[str, dict[str, Any], str], ...] = (
 )
 
 
-def bench_marginal(study: Any, repeat: int, steps: int = 200) -> list[Timing]:
+@dataclass
+class Marginal:
+    """One configuration's marginal nanoseconds per step, one entry per repeat."""
+
+    name: str
+    ns: list[int] = field(default_factory=list)
+    iterations: float = math.nan
+    note: str = ""
+
+    @property
+    def median_us(self) -> float:
+        """The median over the repeats, µs per step."""
+        return float(np.median(self.ns)) / 1e3 if self.ns else math.nan
+
+
+def bench_marginal(study: Any, repeat: int, steps: int = 200) -> list[Marginal]:
     """Marginal µs per closed-loop step of each :data:`CONFIGS` entry, diagnostics on and off.
 
     Parameters
@@ -45,9 +60,9 @@ def bench_marginal(study: Any, repeat: int, steps: int = 200) -> list[Timing]:
 
     Returns
     -------
-    list of Timing
-        Group ``marginal``, ``ns`` = marginal nanoseconds per step of each repeat,
-        ``iterations`` = solver iterations per step, ``note`` = what runs.
+    list of Marginal
+        ``ns`` = marginal nanoseconds per step of each repeat, ``iterations`` = solver
+        iterations per step, ``note`` = what runs.
     """
     from codesign.controllers import make_controller
     from codesign.simulate import simulate
@@ -58,9 +73,9 @@ def bench_marginal(study: Any, repeat: int, steps: int = 200) -> list[Timing]:
         for name, params, note in CONFIGS:
             ctrl = make_controller("imsmc", {**params, "diagnostics": diag}, study.plant.nominal())
             tr = simulate(study.plant, ctrl, study.x0, steps)  # warm-up, and the iteration count
-            t = Timing("marginal", name if diag else f"{name}, no diagnostics",
-                       iterations=tr.summary["solver_iterations"] / max(1, tr.steps),
-                       note=f"{note}; {getattr(ctrl, 'engine', '')} engine")
+            t = Marginal(name if diag else f"{name}, no diagnostics",
+                         iterations=tr.summary["solver_iterations"] / max(1, tr.steps),
+                         note=f"{note}; {getattr(ctrl, 'engine', '')} engine")
             built.append((ctrl, t))
             out.append(t)
 
@@ -75,12 +90,12 @@ def bench_marginal(study: Any, repeat: int, steps: int = 200) -> list[Timing]:
     return out
 
 
-def marginal_ratios(timings: list[Timing]) -> dict[str, float]:
+def marginal_ratios(timings: list[Marginal]) -> dict[str, float]:
     """IPOPT's median over each configuration's, with the same diagnostics setting.
 
     Parameters
     ----------
-    timings : list of Timing
+    timings : list of Marginal
         :func:`bench_marginal`'s output.
 
     Returns

@@ -147,7 +147,7 @@ class StepDiagnoser:
         self._jac = FastFunction(f)
         self._J = FastFunction(problem.functions["objective"])
         self._g = FastFunction(problem.functions["constraints"])
-        self._maps: dict[tuple[int, int], ca.Function] = {}
+        self._maps: dict[tuple[int, int], FastFunction] = {}
         self._free = {name: sp.free for name, sp in problem.subproblems.items()}
         sub = next(iter(problem.subproblems.values()))
         self._lbg, self._ubg = sub.lbg, sub.ubg
@@ -175,13 +175,14 @@ class StepDiagnoser:
         active = (g <= self._lbg + gtol) | (g >= self._ubg - gtol)
         return Jr[:, free], np.vstack([Jr[:, cols], Jg[active][:, cols]])
 
-    def _mapped(self, f: FastFunction, n: int) -> ca.Function:
-        """``f.map(n)``, built once per (Function, n): a run's length repeats."""
+    def _mapped(self, f: FastFunction, n: int) -> FastFunction:
+        """``f.map(n)`` through its buffer (inputs flat, column-major), built once per
+        (Function, n): a run's length repeats."""
         key, maps = (id(f), n), self._maps
         if key not in maps:
             if len(maps) > 64:  # a bounded cache: many run lengths only rebuild
                 maps.clear()
-            maps[key] = f.function.map(n)
+            maps[key] = FastFunction(f.function.map(n))
         return maps[key]
 
     def _ray_possible(self, sub: SubProblem, w: np.ndarray) -> bool:
@@ -270,8 +271,8 @@ class StepDiagnoser:
         finite = np.isfinite(W).all(axis=1)
         Wf = np.where(finite[:, None], W, 0.0)
         f = self._mapped(self._jac, K)
-        Jr, g, Jg = (np.asarray(a) for a in f(Wf.T, P.T))
-        nr, ng = f.size1_out(0), f.size1_out(1)
+        Jr, g, Jg = f(Wf.ravel(), P.ravel())  # row k of Wf is column k of the mapped input
+        nr, ng = f.function.size1_out(0), f.function.size1_out(1)
         Jr = Jr.reshape(nr, K, lay.nw).transpose(1, 0, 2)
         Jg = Jg.reshape(ng, K, lay.nw).transpose(1, 0, 2)
         g = g.reshape(ng, K).T
@@ -286,9 +287,9 @@ class StepDiagnoser:
             nt = len(PATH_T)
             pts = np.stack([W[idx]] + [_scale_rows(W[idx], lay, t) for t in PATH_T], axis=1)
             Pp = np.repeat(P[idx], nt + 1, axis=0)
-            Jt = np.asarray(self._mapped(self._J, idx.size * (nt + 1))(pts.reshape(-1, lay.nw).T, Pp.T))
-            Jt = Jt.reshape(idx.size, nt + 1)
-            gt = np.asarray(self._mapped(self._g, idx.size * (nt + 1))(pts.reshape(-1, lay.nw).T, Pp.T))
+            n_pts = idx.size * (nt + 1)
+            Jt = self._mapped(self._J, n_pts)(pts.ravel(), Pp.ravel())[0].reshape(idx.size, nt + 1)
+            gt = self._mapped(self._g, n_pts)(pts.ravel(), Pp.ravel())[0]
             gt = gt.reshape(ng, idx.size, nt + 1).transpose(1, 2, 0)
             feas = _within(pts, self._lbw, self._ubw).all(axis=2)
             feas &= _within(gt, self._lbg, self._ubg).all(axis=2)

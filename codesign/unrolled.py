@@ -49,6 +49,8 @@ def _cube(t: Any) -> Any:
 #: "running" is internal: an iteration still to take)
 STATUSES = ("running", "ok", "fixed", "max_iter", "stalled", "xtol", "nonfinite")
 _ST = {name: i for i, name in enumerate(STATUSES)}
+#: levels per ``mapaccum`` block of a compact exact solve (see UnrolledSolve._nested)
+BLOCK = 10
 
 
 def finite(x: ca.MX | ca.SX) -> ca.MX | ca.SX:
@@ -245,25 +247,31 @@ class UnrolledSolve:
     def _nested(self, body: ca.Function, state: list[Any], p: ca.MX) -> list[ca.MX]:
         """At most ``iters`` applications of ``body: (code, it, …, p) → (code, it, …)``, each a
         ``Switch`` on ``code == running`` whose other branch returns the state as it is.
-        ``compact``: one ``mapaccum`` of that level (one loop in generated C: small code, fast
-        to compile; a stopped solve's remaining levels cost a branch each); otherwise nested
-        levels, the skip branch of level k jumping over all the remaining ones (fewer calls:
-        the faster form in CasADi's VM)."""
+        Nested: the skip branch of level k jumps over all the remaining levels (a stopped
+        solve costs one branch), the faster form in CasADi's VM. ``compact``: blocks of
+        :data:`BLOCK` levels, each one ``mapaccum`` (one loop in generated C), nested the same
+        way: small C code, fast to compile, at most ``BLOCK − 1`` skipped levels paid."""
         syms = [ca.MX.sym(f"s{i}", ca.MX(s).sparsity()) for i, s in enumerate(state)]
         ps = ca.MX.sym("p", p.sparsity())
-        skip = ca.Function(f"{self.sub.name}_done", [*syms, ps], syms)
+        name = self.sub.name
+        skip = ca.Function(f"{name}_done", [*syms, ps], syms)
         running = syms[0] == _ST["running"]
         if self.compact:
-            sw = ca.Function.if_else(f"{self.sub.name}_sw", body, skip)
-            level = ca.Function(f"{self.sub.name}_lv", [*syms, ps], sw(running, *syms, ps))
-            out = level.mapaccum(f"{self.sub.name}_loop", self.iters, len(syms))(
-                *state, ca.repmat(p, 1, self.iters))
-            return [o[:, -1] for o in out]
+            sw = ca.Function.if_else(f"{name}_sw", body, skip)
+            level = ca.Function(f"{name}_lv", [*syms, ps], sw(running, *syms, ps))
+            sizes = [BLOCK] * (self.iters // BLOCK) + ([self.iters % BLOCK] if self.iters % BLOCK else [])
+            blocks = {}
+            for n in set(sizes):
+                acc = level.mapaccum(f"{name}_acc{n}", n, len(syms))
+                out = acc(*syms, ca.repmat(ps, 1, n))
+                blocks[n] = ca.Function(f"{name}_blk{n}", [*syms, ps], [o[:, -1] for o in out])
+        else:
+            sizes, blocks = [1] * self.iters, {1: body}
         rest = skip
-        for k in reversed(range(self.iters)):
-            go = ca.Function(f"{self.sub.name}_it{k}", [*syms, ps], rest(*body(*syms, ps), ps))
-            sw = ca.Function.if_else(f"{self.sub.name}_sw{k}", go, skip)
-            rest = ca.Function(f"{self.sub.name}_lv{k}", [*syms, ps], sw(running, *syms, ps))
+        for k, n in reversed(list(enumerate(sizes))):
+            go = ca.Function(f"{name}_it{k}", [*syms, ps], rest(*blocks[n](*syms, ps), ps))
+            sw = ca.Function.if_else(f"{name}_sw{k}", go, skip)
+            rest = ca.Function(f"{name}_lv{k}", [*syms, ps], sw(running, *syms, ps))
         return rest(*state, p)
 
     def _halt(self, term: ca.MX, f: ca.MX, opt: ca.MX, stop: ca.MX) -> ca.MX:
