@@ -3,8 +3,8 @@
 ``marginal = (t(2K) − t(K)) / K`` for a Python closed loop (:func:`codesign.simulate.simulate`,
 controller built once and reset by each run): the cost of one more step, without the fixed
 cost of a run (reset, summary, the diagnostics batch's call overhead). Each repeat times every
-configuration once, in turn, so that a change in the machine's load touches all of them; the
-median over repeats is reported, and the ratio to IPOPT's median with the same diagnostics
+configuration in turn (the better of two runs of each length), so that a change in the
+machine's load touches all of them; the median over repeats is reported, and the ratio to IPOPT's median with the same diagnostics
 setting (issue 14's target: IPOPT over Gauss-Newton ≥ 30× with default options).
 """
 
@@ -62,7 +62,8 @@ def bench_marginal(study: Any, repeat: int, steps: int = 200) -> list[Marginal]:
     -------
     list of Marginal
         ``ns`` = marginal nanoseconds per step of each repeat, ``iterations`` = solver
-        iterations per step, ``note`` = what runs.
+        iterations per step, ``note`` = what runs and its accuracy (the largest KKT residual
+        ``opt`` of the run's solves, fallback steps).
     """
     from codesign.controllers import make_controller
     from codesign.simulate import simulate
@@ -72,10 +73,14 @@ def bench_marginal(study: Any, repeat: int, steps: int = 200) -> list[Marginal]:
     for diag in (True, False):
         for name, params, note in CONFIGS:
             ctrl = make_controller("imsmc", {**params, "diagnostics": diag}, study.plant.nominal())
-            tr = simulate(study.plant, ctrl, study.x0, steps)  # warm-up, and the iteration count
+            tr = simulate(study.plant, ctrl, study.x0, steps)  # warm-up, iterations, accuracy
+            opt = np.asarray(tr.extra["opt"], float)
+            worst = float(np.nanmax(opt)) if np.isfinite(opt).any() else math.nan
+            fb = tr.summary["fallback_steps"]
             t = Marginal(name if diag else f"{name}, no diagnostics",
                          iterations=tr.summary["solver_iterations"] / max(1, tr.steps),
-                         note=f"{note}; {getattr(ctrl, 'engine', '')} engine")
+                         note=f"{note}; {getattr(ctrl, 'engine', '')} engine; max opt {worst:.1e}, "
+                              f"{fb} fallback steps, {tr.status}")
             built.append((ctrl, t))
             out.append(t)
 
@@ -85,8 +90,9 @@ def bench_marginal(study: Any, repeat: int, steps: int = 200) -> list[Marginal]:
         return time.perf_counter() - t0
 
     for _ in range(repeat):
-        for ctrl, t in built:
-            t.ns.append(int((run(ctrl, steps) - run(ctrl, half)) / (steps - half) * 1e9))
+        for ctrl, t in built:  # the better of two runs of each length: one load spike is dropped
+            long, short = (min(run(ctrl, n), run(ctrl, n)) for n in (steps, half))
+            t.ns.append(int((long - short) / (steps - half) * 1e9))
     return out
 
 

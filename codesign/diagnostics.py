@@ -205,7 +205,7 @@ class StepDiagnoser:
         """The diagnostics of one step: the reference :meth:`batch` equals."""
         lay = self.layout
         G_norm = float(np.linalg.norm(w_used[self._sl_G]))
-        if not np.isfinite(w).all():
+        if not (np.isfinite(w).all() and np.isfinite(p).all()):
             return StepDiagnostics(-1, math.nan, G_norm, False, False)
         Jr, g, Jg = (np.array(a, ndmin=2) for a in self._jac(w, p))
         Jr, Jg = Jr.reshape(-1, lay.nw), Jg.reshape(-1, lay.nw)
@@ -268,8 +268,10 @@ class StepDiagnoser:
         lay, K = self.layout, len(subs)
         if K == 0:
             return {k: [] for k in ("jac_rank", "jac_cond", "G_norm", "unattained", "ill_posed")}
-        finite = np.isfinite(W).all(axis=1)
+        # a non-finite point or data (a NaN measurement) has no diagnostics
+        finite = np.isfinite(W).all(axis=1) & np.isfinite(P).all(axis=1)
         Wf = np.where(finite[:, None], W, 0.0)
+        P = np.where(finite[:, None], P, 0.0)
         f = self._mapped(self._jac, K)
         Jr, g, Jg = f(Wf.ravel(), P.ravel())  # row k of Wf is column k of the mapped input
         nr, ng = f.function.size1_out(0), f.function.size1_out(1)

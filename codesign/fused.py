@@ -3,7 +3,7 @@ closed loop (:class:`codesign.controllers.imsmc.ImsmcController`, ``imsmc.engine
 
 The per-step Python of the controller (data table, surface, compensator, band switch, the
 solver's iteration loop, μ0 rule, law, telemetry) costs ~10× the solve itself. :class:`FusedStep`
-moves all of it into :attr:`codesign.compiled.CompiledImsmc.controller_step`, built from the
+moves all of it into :attr:`codesign.imsmc_graph.ImsmcGraph.controller_step`, built from the
 same :class:`codesign.imsmc_setup.ImsmcSetup` as the Python step, with the solves in the
 **exact** unrolled form (:mod:`codesign.unrolled`): the Python Gauss-Newton or LM iteration stop
 for stop (same budget ``max_iter``, ``xtol`` and ``stalled`` stops, same status), so the fused
@@ -12,12 +12,13 @@ input, the sliding variable and a telemetry row; the telemetry columns, the diag
 and the summary counters are formed from the stacked rows after the run (:meth:`columns`).
 
 C code when a compiler is there (``imsmc.fused_codegen = "auto"``, the default;
-:func:`codesign.compiled.compile_function`: compiled once per problem, ~1 s, into the disk
+:func:`codesign.codegen.compile_function`: compiled once per problem, ~1 s, into the disk
 cache), else CasADi's virtual machine (``false``), which gives the same iteration.
 """
 
 from __future__ import annotations
 
+import hashlib
 import time
 from collections import Counter
 from typing import Any
@@ -25,9 +26,9 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from codesign.compiled import _FLAGS, CompiledImsmc, c_compiler, compile_function
-from codesign.formulation import formulation_spec
-from codesign.imsmc_setup import ImsmcSetup
+from codesign.codegen import c_compiler, compile_function
+from codesign.imsmc_graph import FLAGS, SUB_CODES, ImsmcGraph
+from codesign.imsmc_setup import ImsmcSetup, fused_config_reason
 from codesign.problem import FastFunction
 from codesign.solvers import solver_plugin
 from codesign.unrolled import STATUSES
@@ -35,7 +36,9 @@ from codesign.unrolled import STATUSES
 __all__ = ["FusedStep", "fused_reason"]
 
 _USABLE = (STATUSES.index("ok"), STATUSES.index("fixed"))
-_SUBS = ("L", "full", "LG")  # order of the aux status codes; sub code i + 1
+_SUBS = tuple(SUB_CODES[i] for i in sorted(SUB_CODES))  # order of aux's status codes
+#: the solver plug-ins whose iteration the exact unrolled solve reproduces
+_BUILTIN = {"gauss-newton": "codesign.solvers.gauss_newton", "lm": "codesign.solvers.lm"}
 
 
 def fused_reason(setup: ImsmcSetup) -> str | None:
@@ -49,13 +52,14 @@ def fused_reason(setup: ImsmcSetup) -> str | None:
     Returns
     -------
     str or None
-        The reason (solver, ``reject``, hard constraints), or ``None``.
+        The reason (solver, ``reject``, a replaced solver plug-in, hard constraints), or ``None``.
     """
     cfg = setup.config
-    if cfg.solver not in ("gauss-newton", "lm"):
-        return f"imsmc.solver {cfg.solver!r} has no fused form (gauss-newton, lm)"
-    if cfg.reject:
-        return "imsmc.reject is checked by the Python step"
+    why = fused_config_reason(cfg)
+    if why:
+        return why
+    if solver_plugin(cfg.solver).factory.__module__ != _BUILTIN[cfg.solver]:
+        return f"imsmc.solver {cfg.solver!r} is a plug-in, not the built-in the fused step unrolls"
     if setup.problem.spec.feasibility_tol is not None:
         return f"formulation {cfg.formulation!r} has hard constraints, checked by the Python step"
     if not all(sp.least_squares for sp in setup.problem.subproblems.values()):
@@ -65,29 +69,46 @@ def fused_reason(setup: ImsmcSetup) -> str | None:
 
 #: built step Functions of this process, by problem (a sweep builds a controller per run);
 #: at most _MAX_BUILT, the oldest dropped first
-_BUILT: dict[tuple[Any, ...], tuple[ca.Function, dict[str, slice]]] = {}
+_BUILT: dict[tuple[Any, ...], tuple[ca.Function, dict[str, slice], Any]] = {}
 _MAX_BUILT = 32
 
 
+def _key(setup: ImsmcSetup, codegen: bool | None, compact: bool) -> tuple[Any, ...]:
+    """What the step Function is made of: the serialised Functions of the problem, its
+    sub-problems and the surface step (model, formulation and its parameters, Ω, ξT), the
+    sub-problems' bounds, the merged solver options, the Algorithm 1 switches, the solver
+    plug-in's identity (the entry holds the plug-in, so the id cannot be reused while it
+    lives) and the code form."""
+    h = hashlib.sha256()
+    prob = setup.problem
+    for f in (*prob.functions.values(), setup.surface_step):
+        h.update(f.serialize().encode())
+    for name in setup.subproblem_names:
+        sp = prob.subproblems[name]
+        h.update(name.encode() + sp.lbv.tobytes() + sp.ubv.tobytes() + sp.lbg.tobytes() + sp.ubg.tobytes())
+        for f in sp.functions.values():
+            h.update(f.serialize().encode())
+    cfg = setup.config
+    opts = repr(sorted(setup.solver_options.items())) + repr((cfg.init, cfg.resolve, setup.clips))
+    h.update(opts.encode())
+    return (h.hexdigest(), id(solver_plugin(cfg.solver)), codegen, compact)
+
+
 def _built(setup: ImsmcSetup, codegen: bool | None) -> tuple[ca.Function, dict[str, slice]]:
-    """The step Function (C or VM) and its ``yc`` rows for this problem, built once per process:
-    the key holds everything the Function depends on (nominal model, config, the formulation
-    and solver plug-ins by identity, the code form)."""
-    m, cfg = setup.model, setup.config
+    """The step Function (C or VM) and its ``yc`` rows for this problem, built once per
+    process (:func:`_key`)."""
     compact = codegen is not False and c_compiler() is not None
-    key = (
-        *(a.tobytes() + repr(a.shape).encode() for a in (m.A, m.B, m.D, m.E, m.rf.T)),
-        repr(sorted((k, v) for k, v in vars(cfg).items() if k != "G0")),
-        id(formulation_spec(cfg.formulation)), id(solver_plugin(cfg.solver)), codegen, compact,
-    )
+    key = _key(setup, codegen, compact)
     if key not in _BUILT:
-        law = CompiledImsmc(m, cfg, 1, codegen=codegen, exact=True, setup=setup, compact=compact)
+        graph = ImsmcGraph(setup, 0, False, exact=True, compact=compact)
         nx = setup.layout.nx
-        rows = {k: slice(v.start - nx, v.stop - nx) for k, v in law.rows.items() if k != "x"}
+        rows = {k: slice(v.start - nx, v.stop - nx) for k, v in graph.rows.items() if k != "x"}
         if len(_BUILT) >= _MAX_BUILT:
             del _BUILT[next(iter(_BUILT))]
-        _BUILT[key] = (compile_function(law.controller_step, codegen), rows)
-    return _BUILT[key]
+        _BUILT[key] = (compile_function(graph.controller_step, codegen), rows,
+                       solver_plugin(setup.config.solver))
+    fn, rows, _ = _BUILT[key]
+    return fn, rows
 
 
 class FusedStep:
@@ -112,7 +133,6 @@ class FusedStep:
             [np.zeros(2 * nx * lay.N + nu * lay.N), setup.w0, np.zeros(2 * nu), [1.0]]
         )
         self._sl_w = slice(2 * nx * lay.N + nu * lay.N, 2 * nx * lay.N + nu * lay.N + lay.nw)
-        self.w0 = setup.w0
         self.reset()
 
     def reset(self) -> None:
@@ -167,7 +187,7 @@ class FusedStep:
         lay, r = self.layout, self.rows
         Y = np.array(self._rows).reshape(len(self._rows), -1)
         A = np.array(self._aux).reshape(len(self._aux), -1)
-        flag = {f: Y[:, r[f].start] for f in _FLAGS}
+        flag = {f: Y[:, r[f].start] for f in FLAGS}
         G, L, varpi = Y[:, r["G"]], Y[:, r["L"]], Y[:, r["varpi"]]
         codes3 = A[:, :3]
         bad = (codes3 >= 0) & ~np.isin(codes3, _USABLE)

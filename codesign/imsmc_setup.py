@@ -15,11 +15,13 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
+from codesign.codegen import c_compiler
 from codesign.diagnostics import REJECT_FLAGS
 from codesign.errors import ConfigError
 from codesign.formulation import formulation_spec, parse_formulation_params
@@ -35,10 +37,11 @@ from codesign.params import (
 )
 from codesign.plant import NominalModel
 from codesign.problem import CoDesignProblem, Layout, build_problem
+from codesign.reaching import deviation
 from codesign.solvers import merge_options, solver_plugin
 from codesign.surface import resolve_surface
 
-__all__ = ["COUNT_KEYS", "ImsmcConfig", "ImsmcSetup", "imsmc_summary", "sliding_variable"]
+__all__ = ["COUNT_KEYS", "ImsmcConfig", "ImsmcSetup", "fused_config_reason", "imsmc_summary", "sliding_variable"]
 
 #: per-run step counters of both loops, in the order metrics.json lists them
 COUNT_KEYS = ("fallback_steps", "in_band_steps", "mu0_clipped_steps", "resolve_steps")
@@ -51,6 +54,28 @@ def reject_flags_error(v: Any) -> str | None:
         return f"expected a list of flags from {known}"
     bad = [x for x in v if x not in REJECT_FLAGS]
     return f"unknown flag {bad[0]!r} (known: {known})" if bad else None
+
+
+def fused_config_reason(config: ImsmcConfig) -> str | None:
+    """Why the fused step (:mod:`codesign.fused`) cannot run this config, from the config
+    alone (solver, ``reject``), or ``None``; the problem's own checks are
+    :func:`codesign.fused.fused_reason`.
+
+    Parameters
+    ----------
+    config : ImsmcConfig
+        The ``[imsmc]`` table.
+
+    Returns
+    -------
+    str or None
+        The reason.
+    """
+    if config.solver not in ("gauss-newton", "lm"):
+        return f"imsmc.solver {config.solver!r} has no fused form (gauss-newton, lm)"
+    if config.reject:
+        return "imsmc.reject is checked by the Python step"
+    return None
 
 
 def is_bool(v: Any) -> str | None:
@@ -121,9 +146,11 @@ class ImsmcConfig:
             spec, self.formulation_params, prefix=f"{prefix}.formulation_params"
         )
         merge_options(solver_plugin(self.solver), self.solver_options)
-        if self.engine == "fused" and (self.solver not in ("gauss-newton", "lm") or self.reject):
-            why = "imsmc.reject is set" if self.reject else f"imsmc.solver is {self.solver!r}"
-            raise ConfigError(f"{prefix}.engine", f"fused needs gauss-newton or lm without reject ({why})")
+        why = fused_config_reason(self)
+        if self.engine == "fused" and why:
+            raise ConfigError(f"{prefix}.engine", f"fused is not possible: {why}")
+        if self.fused_codegen is True and c_compiler() is None:
+            raise ConfigError(f"{prefix}.fused_codegen", "true needs a C compiler ($CC, cc or gcc); none found")
 
 
 @dataclass(frozen=True)
@@ -175,6 +202,28 @@ class ImsmcSetup:
     def subproblem_names(self) -> tuple[str, ...]:
         """The sub-problems Algorithm 1 solves with this formulation."""
         return ("full", "LG", "L") if self.clips else ("full", "L")
+
+    @cached_property
+    def surface_step(self) -> ca.Function:
+        """``(x, w_prev, s_prev, ϖ1_prev, first) → (s, ϖ1, in_band)``: Algorithm 1's surface
+        ``s(k) = Ḡ(k) x(k)`` with G of ``w_prev``, the compensator ``ϖ1(k−1) += s(k) −
+        [(1 − μ0) s(k−1) − ξT sgn s(k−1)]`` (not at ``first``) and the band test ``‖s‖ ≤ Ω``,
+        as one SX Function that the Python step and the compiled graphs both call: the same
+        arithmetic, so the two round alike.
+
+        Returns
+        -------
+        casadi.Function
+            The Function (dense outputs, for :class:`codesign.problem.FastFunction`).
+        """
+        lay, cfg = self.layout, self.config
+        x, w = ca.SX.sym("x", lay.nx), ca.SX.sym("w", lay.nw)
+        s_prev, varpi, first = ca.SX.sym("s_prev", lay.nu), ca.SX.sym("varpi", lay.nu), ca.SX.sym("first")
+        s = sliding_variable(w, x, lay, self.model.rf.T)
+        dev = deviation(s, s_prev, w[lay.w_slices()["mu0"]], cfg.xiT)
+        out = [s, ca.if_else(first > 0, varpi, varpi + dev), ca.sqrt(ca.sumsqr(s)) <= cfg.Omega]
+        return ca.Function("imsmc_surface", [x, w, s_prev, varpi, first], [ca.densify(o) for o in out],
+                           ["x", "w_prev", "s_prev", "varpi_prev", "first"], ["s", "varpi", "in_band"])
 
     @property
     def w0(self) -> np.ndarray:

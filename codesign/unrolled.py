@@ -109,7 +109,7 @@ class UnrolledSolve:
         self.v0 = ca.MX.sym("v0", nv)
         self.p = ca.MX.sym("p", np_)
         gn = solver_name == "gauss-newton"
-        if exact and not self.fixed:
+        if exact:
             v, n_it, opt, code = (self._gn_exact if gn else self._lm_exact)(self.v0, self.p)
         else:
             v, n_it, opt = (self._gn if gn else self._lm)(self.v0, self.p)
@@ -117,8 +117,6 @@ class UnrolledSolve:
         ok = ca.logic_and(finite(v), finite(f))
         outs, names = [v, f, ok, opt, n_it], ["v", "f", "ok", "opt", "iters"]
         if exact:
-            if self.fixed:  # a fixed budget: ok when the last iterate is stationary, else fixed
-                code = ca.if_else(self._stationary(opt, f), _ST["ok"], _ST["fixed"])
             code = ca.if_else(ok, code, _ST["nonfinite"])  # codesign.solvers.timed's rule
             outs[2] = ca.logic_or(code == _ST["ok"], code == _ST["fixed"])
             outs, names = [*outs, code], [*names, "status"]
@@ -277,12 +275,18 @@ class UnrolledSolve:
     def _halt(self, term: ca.MX, f: ca.MX, opt: ca.MX, stop: ca.MX) -> ca.MX:
         """The Python solvers' checks before an iteration, in their order: stationary (ok), a
         pending ``xtol`` stop, a non-finite ``f`` (their loop reports ``max_iter`` then), else
-        ``term`` (running, or the solver's own stop)."""
+        ``term`` (running, or the solver's own stop). A fixed budget stops only at a
+        non-finite ``f`` (status ``fixed`` until the final check)."""
+        if self.fixed:
+            return ca.if_else(finite(f), _ST["running"], _ST["fixed"])
         return ca.if_else(self._stationary(opt, f), _ST["ok"], ca.if_else(
             stop, _ST["xtol"], ca.if_else(finite(f), term, _ST["max_iter"])))
 
     def _final(self, code: ca.MX, stop: ca.MX, f: ca.MX, opt: ca.MX) -> ca.MX:
-        """The status once the budget is used up while still running: ok, xtol or max_iter."""
+        """The status once the budget is used up while still running: ok, xtol or max_iter
+        (a fixed budget: ok if the last iterate is stationary, else fixed)."""
+        if self.fixed:
+            return ca.if_else(self._stationary(opt, f), _ST["ok"], _ST["fixed"])
         return ca.if_else(code == _ST["running"], self._halt(_ST["max_iter"], f, opt, stop), code)
 
     def _small_step(self, s: ca.MX, v: ca.MX) -> ca.MX:
@@ -296,9 +300,12 @@ class UnrolledSolve:
         vs, ps, ds, fs, gs = (ca.MX.sym(n, m) for n, m in (("v", nv), ("p", np_), ("d", nv), ("f", 1), ("g", nv)))
         armijo = self._armijo()
         vt, acc = armijo(vs, ds, fs, gs, ps)
-        advance = ca.Function("gn_advance", [vs, ds, fs, gs, ps],
-                              [vt, ca.if_else(acc, _ST["running"], _ST["stalled"]),
-                               ca.logic_and(acc, self._small_step(vt - vs, vt))])
+        if self.fixed:  # a rejected line search is an iteration too, no stop but the budget
+            advance = ca.Function("gn_advance", [vs, ds, fs, gs, ps], [vt, _ST["running"], 0])
+        else:
+            advance = ca.Function("gn_advance", [vs, ds, fs, gs, ps],
+                                  [vt, ca.if_else(acc, _ST["running"], _ST["stalled"]),
+                                   ca.logic_and(acc, self._small_step(vt - vs, vt))])
         halt = ca.Function("gn_halt", [vs, ds, fs, gs, ps], [vs, _ST["ok"], 0])
         f, grad, d, opt = self.fns["gn"](vs, ps)
         term = self._halt(_ST["running"], f, opt, stop)
@@ -349,7 +356,7 @@ class UnrolledSolve:
             ca.if_else(good, vt, vs),
             ca.if_else(good, ls * ca.fmax(1.0 / 3.0, 1.0 - _cube(2.0 * rho - 1.0)), ls * ns),
             ca.if_else(good, 2.0, 2.0 * ns),
-            ca.logic_and(good, self._small_step(vt - vs if self.bounded else ds, vt)),
+            0 if self.fixed else ca.logic_and(good, self._small_step(vt - vs if self.bounded else ds, vt)),
         ])
         halt = ca.Function("lm_halt", [vs, ls, ns, ds, pds, fs, ps], [vs, ls, ns, 0])
         f, _, d, pred_d, _, opt = self.fns["lm"](vs, ps, ls)

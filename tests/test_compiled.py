@@ -171,7 +171,9 @@ def test_codegen_cached_on_disk(tmp_path, monkeypatch) -> None:  # noqa: ANN001
     assert len(list(tmp_path.glob("cs_test_fn_*.so"))) == 1
     cm.compile_function(f)  # cached: no second library
     assert len(list(tmp_path.glob("*.so"))) == 1
-    monkeypatch.setattr(cm, "c_compiler", lambda: None)
+    import codesign.codegen as cg
+
+    monkeypatch.setattr(cg, "c_compiler", lambda: None)
     assert cm.compile_function(f) is f
     with pytest.raises(CodesignError, match="no C compiler"):
         cm.compile_function(f, codegen=True)

@@ -1,7 +1,8 @@
 """The fused Python-loop step (codesign.fused, ``imsmc.engine``) against the Python step it
 replaces: every sub-solve of a Python run reproduced by the exact unrolled solve (same status,
-same iteration count, same iterate), the paper's runs identical column for column, the
-compact (C-friendly) and nested (VM) forms identical, and the engine choice checked."""
+same iteration count, same iterate), whole runs identical bit for bit (trajectory, every
+telemetry column, the summary, the diagnostics), the compact (C) and nested (VM) forms
+identical, the in-process cache keyed on what it built, and the engine choice checked."""
 
 from __future__ import annotations
 
@@ -9,50 +10,77 @@ import numpy as np
 import pytest
 from conftest import PAPER_X0, paper_plant
 
-from codesign.compiled import c_compiler
+from codesign.codegen import c_compiler
 from codesign.controllers import make_controller
 from codesign.errors import ConfigError
 from codesign.simulate import simulate
+from codesign.study import load_study
 from codesign.unrolled import STATUSES, UnrolledSolve
 
-STEPS = 200
 
-
-def _pair(params: dict, delta: float = 0.8, steps: int = STEPS):  # noqa: ANN202
-    plant = paper_plant(delta)
+def _pair(params: dict, study: str = "example1-case1", scale: float = 1.0, steps: int | None = None):  # noqa: ANN202
+    st = load_study(study, warn=False)
     out = []
     for engine in ("python", "fused"):
-        ctrl = make_controller("imsmc", {**params, "engine": engine}, plant.nominal())
+        ctrl = make_controller("imsmc", {**params, "engine": engine}, st.plant.nominal())
         with np.errstate(all="ignore"):
-            out.append(simulate(plant, ctrl, PAPER_X0, steps))
+            out.append(simulate(st.plant, ctrl, np.asarray(st.x0) * scale, steps or st.steps))
     return out
 
 
-@pytest.mark.parametrize("delta", [0.8, 2.0])
-@pytest.mark.parametrize("solver", ["gauss-newton", "lm"])
-def test_paper_runs_are_the_python_runs(delta: float, solver: str) -> None:
-    """Zero start, the paper's formulation: every column, the trajectory and the summary
-    (diagnostics included) equal the Python step's."""
-    py, fu = _pair({"solver": solver}, delta)
-    assert py.status == fu.status and len(py.x) == len(fu.x)
-    np.testing.assert_allclose(fu.x, py.x, rtol=1e-12, atol=1e-14)
-    for c in ("status", "in_band", "fallback", "iters", "jac_rank", "unattained", "ill_posed"):
-        assert fu.extra[c] == py.extra[c], c
-    for c in ("mu0_raw", "mu0", "G1", "G2", "L1", "L2", "J", "varpi1", "G_norm"):
-        np.testing.assert_allclose(fu.extra[c], py.extra[c], rtol=1e-10, atol=1e-13, equal_nan=True)
+def _assert_same_run(py, fu) -> None:  # noqa: ANN001
+    assert fu.params["engine_used"] == "fused" and py.params["engine_used"] == "python"
+    assert py.status == fu.status and py.stop_step == fu.stop_step
+    np.testing.assert_array_equal(fu.x, py.x)
+    np.testing.assert_array_equal(fu.u, py.u)
+    assert fu.extra.keys() == py.extra.keys()
+    for c, col in py.extra.items():
+        if c == "solve_us":  # wall time: the fused step times its whole call
+            continue
+        if c == "status":
+            assert fu.extra[c] == col
+        else:
+            np.testing.assert_array_equal(np.asarray(fu.extra[c], float), np.asarray(col, float), err_msg=c)
     assert fu.summary.keys() == py.summary.keys()
     for k, v in py.summary.items():
-        if isinstance(v, float):
-            assert fu.summary[k] == pytest.approx(v, rel=1e-10, abs=1e-13), k
-        else:
-            assert fu.summary[k] == v, k
-    assert fu.params["engine_used"] == "fused" and py.params["engine_used"] == "python"
+        np.testing.assert_equal(fu.summary[k], v, err_msg=k)
 
 
-def _python_solves(solver: str, formulation: str, init: str, steps: int = 100) -> tuple:
+CONFIGS = [
+    ("example1-case1", {}), ("example1-case2", {"solver": "lm"}),
+    ("example1-case1", {"formulation": "regularized", "solver": "lm"}),
+    ("example1-case2", {"init": "warm"}),
+    ("example1-case1", {"formulation": "paper-mu-bounds"}),
+    ("example1-case2", {"formulation": "bounded-g", "init": "warm"}),
+    ("example1-case1", {"resolve": "always"}),
+    ("example1-case2", {"solver_options": {"fixed_iters": 5}}),
+    ("example1-case1", {"formulation": "fixed-g"}),
+    ("example1-case1", {"N": 1}),
+    ("mimo", {}), ("mimo", {"formulation": "regularized", "init": "warm", "solver": "lm", "N": 3}),
+]
+
+
+@pytest.mark.parametrize(("study", "params"), CONFIGS)
+def test_runs_are_the_python_runs_bit_for_bit(study: str, params: dict) -> None:
+    """Zero and warm starts, both solvers, bounds (projection), the re-solve always, a fixed
+    budget, N = 1 and 3, the two-input plant: the same bytes as the Python step."""
+    _assert_same_run(*_pair(params, study))
+
+
+@pytest.mark.parametrize("params", [{}, {"solver_options": {"fixed_iters": 3}}])
+def test_non_finite_runs_are_the_python_runs(params: dict) -> None:
+    """x(0) · 1e160: the solves are not finite, the steps fall back, the run diverges; the
+    statuses, iteration counts (a fixed budget stops at the first non-finite f, as the
+    Python solver) and counters are the Python step's."""
+    py, fu = _pair(params, scale=1e160, steps=10)
+    _assert_same_run(py, fu)
+    assert any(s.endswith(":nonfinite") for s in py.extra["status"])
+
+
+def _python_solves(solver: str, formulation: str, init: str, opts: dict | None = None, steps: int = 100):  # noqa: ANN202
     plant = paper_plant(0.8)
     params = {"solver": solver, "formulation": formulation, "init": init, "diagnostics": False,
-              "engine": "python"}
+              "engine": "python", "solver_options": opts or {}}
     ctrl = make_controller("imsmc", params, plant.nominal())
     calls = []
     for name, sol in ctrl.solvers.items():
@@ -66,14 +94,10 @@ def _python_solves(solver: str, formulation: str, init: str, steps: int = 100) -
     return ctrl, calls
 
 
-@pytest.mark.parametrize("init", ["zero", "warm"])
-@pytest.mark.parametrize("formulation", ["paper", "regularized", "certified"])
-@pytest.mark.parametrize("solver", ["gauss-newton", "lm"])
-def test_exact_solve_is_the_python_solver(solver: str, formulation: str, init: str) -> None:
-    """Every solve of a Python run, on the same data: same status (ok, max_iter, stalled,
-    xtol), same iteration count, same iterate to 1e-9 (the solver's own statuses vary over
-    these runs, so each stop is exercised)."""
-    ctrl, calls = _python_solves(solver, formulation, init)
+def _check_exact(solver: str, formulation: str, init: str, opts: dict | None = None) -> set[str]:
+    """Every solve of a Python run fed to the exact unrolled solve: same status, iteration
+    count, iterate; returns the statuses seen."""
+    ctrl, calls = _python_solves(solver, formulation, init, opts)
     exact = {n: UnrolledSolve(ctrl.problem.subproblems[n], solver, ctrl.solver_options, 0,
                               exact=True) for n in ctrl.solvers}
     seen = set()
@@ -82,53 +106,97 @@ def test_exact_solve_is_the_python_solver(solver: str, formulation: str, init: s
         assert STATUSES[int(code[0])] == res.status, (name, res.status)
         assert int(it[0]) == res.iters and bool(ok[0]) == res.usable
         if np.isfinite(res.v).all():
-            assert np.abs(v - res.v).max() <= 1e-9 * (1 + np.abs(res.v).max())
-            assert opt[0] == pytest.approx(res.opt, rel=1e-9, abs=1e-15)
+            np.testing.assert_array_equal(v, res.v)
+            assert opt[0] == res.opt
         seen.add(res.status)
-    assert "ok" in seen
+    return seen
 
 
-def test_compact_form_equals_nested_form() -> None:
-    """The mapaccum loop (for C) and the nested levels (VM) are the same iteration."""
-    ctrl, calls = _python_solves("gauss-newton", "certified", "warm", 60)
+EXACT_CASES = [
+    ("gauss-newton", "paper", "warm", None), ("gauss-newton", "regularized", "zero", None),
+    ("gauss-newton", "certified", "warm", None), ("lm", "regularized", "warm", None),
+    ("lm", "certified", "warm", None), ("gauss-newton", "paper-mu-bounds", "warm", None),
+    ("lm", "bounded-g", "warm", None), ("gauss-newton", "regularized", "warm", {"fixed_iters": 2}),
+    ("lm", "paper", "warm", {"fixed_iters": 3}),
+]
+
+
+@pytest.mark.parametrize(("solver", "formulation", "init", "opts"), EXACT_CASES)
+def test_exact_solve_is_the_python_solver(solver: str, formulation: str, init: str, opts: dict | None) -> None:
+    """Same status, iteration count and iterate (bit for bit) on the same data."""
+    assert _check_exact(solver, formulation, init, opts)
+
+
+def test_every_stop_of_the_python_solvers_is_exercised() -> None:
+    """The cases above cover every status the exact form reproduces but non-finite (which
+    the non-finite run test covers)."""
+    seen = set().union(*(_check_exact(*case) for case in EXACT_CASES))
+    assert {"ok", "max_iter", "stalled", "xtol", "fixed"} <= seen, seen
+
+
+@pytest.mark.parametrize("solver", ["gauss-newton", "lm"])
+def test_compact_form_equals_nested_form(solver: str) -> None:
+    """The mapaccum blocks (for C) and the nested levels (VM) are the same iteration."""
+    ctrl, calls = _python_solves(solver, "certified", "warm", steps=60)
     for name in ctrl.solvers:
         sub = ctrl.problem.subproblems[name]
-        a = UnrolledSolve(sub, "gauss-newton", ctrl.solver_options, 0, exact=True)
-        b = UnrolledSolve(sub, "gauss-newton", ctrl.solver_options, 0, exact=True, compact=True)
+        a = UnrolledSolve(sub, solver, ctrl.solver_options, 0, exact=True)
+        b = UnrolledSolve(sub, solver, ctrl.solver_options, 0, exact=True, compact=True)
         for n, v0, p, _ in calls:
             if n == name:
                 for x, y in zip(a.function(v0, p), b.function(v0, p), strict=True):
                     np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
-def test_warm_and_regularized_runs_agree_until_round_off_grows() -> None:
-    """Beyond the paper's runs the two steps differ by round-off (numpy against CasADi
-    arithmetic for s, ϖ1 and the line search), which the ill-posed warm problem amplifies:
-    the first 50 steps agree to 1e-9."""
-    py, fu = _pair({"formulation": "regularized", "init": "warm"}, 0.8, 50)
-    np.testing.assert_allclose(fu.x, py.x, rtol=1e-9, atol=1e-12)
-    assert fu.extra["status"] == py.extra["status"]
+def test_zero_steps_and_repeated_summaries() -> None:
+    """A run of 0 steps has empty columns; summary() mid-run, twice and after reset equals
+    the Python step's."""
+    plant = paper_plant()
+    ctrls = [make_controller("imsmc", {"engine": e}, plant.nominal()) for e in ("python", "fused")]
+    runs = [simulate(plant, c, PAPER_X0, 0) for c in ctrls]
+    assert all(len(v) == 0 for v in runs[1].extra.values()) and runs[0].summary == runs[1].summary
+    for c in ctrls:
+        c.reset(PAPER_X0)
+        x = np.array(PAPER_X0, float)
+        for k in range(30):
+            out = c.step(k, x)
+            x = plant.step(x, out.u, k)
+    assert ctrls[0].summary() == ctrls[1].summary() == ctrls[1].summary()
 
 
-def test_engine_choice() -> None:
+def test_cache_is_keyed_on_what_it_built() -> None:
+    """Two problems that differ only in the 9th digit of a formulation parameter get two
+    Functions (repr() of the parameters would have merged them)."""
+    plant = paper_plant()
+    G = np.array([[0.7123456789, 0.4]])
+    runs = {}
+    for g in (G, G + 3e-9):
+        for e in ("python", "fused"):
+            c = make_controller("imsmc", {"formulation": "fixed-g", "formulation_params": {"G": g.tolist()},
+                                          "engine": e}, plant.nominal())
+            runs[(float(g[0, 0]), e)] = simulate(plant, c, PAPER_X0, 40)
+    for g in (G, G + 3e-9):
+        _assert_same_run(runs[(float(g[0, 0]), "python")], runs[(float(g[0, 0]), "fused")])
+
+
+def test_engine_choice(monkeypatch: pytest.MonkeyPatch) -> None:
     """auto: fused where it applies, the Python step (with the reason) where it does not;
-    fused where it cannot be: a one-line error naming imsmc.engine."""
+    fused where it cannot be, or C code without a compiler: a one-line error naming the field."""
     model = paper_plant().nominal()
     assert make_controller("imsmc", {}, model).engine == "fused"
     ip = make_controller("imsmc", {"solver": "ipopt"}, model)
     assert ip.engine == "python" and "ipopt" in ip.params()["engine_reason"]
-    rej = make_controller("imsmc", {"reject": ["opt"]}, model)
-    assert rej.engine == "python"
-    with pytest.raises(ConfigError, match=r"^imsmc\.engine: "):
+    assert make_controller("imsmc", {"reject": ["opt"]}, model).engine == "python"
+    assert make_controller("imsmc", {"formulation": "certified"}, model).engine == "python"
+    with pytest.raises(ConfigError, match=r"^imsmc\.engine: fused is not possible"):
         make_controller("imsmc", {"solver": "ipopt", "engine": "fused"}, model)
-    with pytest.raises(ConfigError, match=r"^imsmc\.engine: "):
+    with pytest.raises(ConfigError, match=r"^imsmc\.engine: fused is not possible"):
         make_controller("imsmc", {"formulation": "certified", "engine": "fused"}, model)
+    import codesign.imsmc_setup as setup_module
 
-
-def test_window_of_one_step() -> None:
-    """N = 1 (empty history blocks) runs fused and equals the Python step."""
-    py, fu = _pair({"N": 1}, 0.8, 60)
-    np.testing.assert_allclose(fu.x, py.x, rtol=1e-9, atol=1e-12)
+    monkeypatch.setattr(setup_module, "c_compiler", lambda: None)
+    with pytest.raises(ConfigError, match=r"^imsmc\.fused_codegen: true needs a C compiler"):
+        make_controller("imsmc", {"fused_codegen": True}, model)
 
 
 def test_missing_deferred_column_is_an_error() -> None:

@@ -48,7 +48,10 @@ class StepOutput:
 @runtime_checkable
 class Controller(Protocol):
     name: str
-    #: extra telemetry column names, in order, that ``step`` fills in ``StepOutput.extra``
+    #: extra telemetry column names, in order, that ``step`` fills in ``StepOutput.extra``;
+    #: a controller may also have ``deferred_columns`` (those of ``columns`` that ``step``
+    #: leaves out) and ``finish_columns() → {column: values}``, which the simulator calls after
+    #: the run for them (the IMSMC diagnostics; every column of the fused IMSMC step)
     columns: tuple[str, ...]
 
     def reset(self, x0: np.ndarray) -> None: ...

@@ -40,10 +40,10 @@ from codesign.diagnostics import StepDiagnoser, StepRejecter
 from codesign.errors import ConfigError
 from codesign.formulation import formulation_spec
 from codesign.fused import FusedStep, fused_reason
-from codesign.imsmc_setup import COUNT_KEYS, ImsmcConfig, ImsmcSetup, imsmc_summary, sliding_variable
+from codesign.imsmc_setup import COUNT_KEYS, ImsmcConfig, ImsmcSetup, imsmc_summary
 from codesign.plant import NominalModel
 from codesign.problem import CoDesignProblem, FastFunction
-from codesign.reaching import AccumulatedCompensator, clip_mu0, mu0_out_of_range
+from codesign.reaching import clip_mu0, mu0_out_of_range
 from codesign.solvers import SolveResult, make_solver
 
 __all__ = ["DIAG_COLUMNS", "ImsmcConfig", "ImsmcController", "clip_mu0"]
@@ -69,6 +69,7 @@ class ImsmcController:
             for n in setup.subproblem_names
         }
         self._law = FastFunction(self.problem.functions["law"])
+        self._surface = FastFunction(setup.surface_step)
         self._feas_tol = self.problem.spec.feasibility_tol
         if self._feas_tol is not None:
             self._g = FastFunction(self.problem.functions["constraints"])
@@ -89,7 +90,6 @@ class ImsmcController:
             ps["xiT"],
             ps["wprev"],
         )
-        self._T = model.rf.T
         self._G_cols = tuple(f"G{i + 1}" for i in range(lay.nG))
         self._L_cols = tuple(f"L{i + 1}" for i in range(lay.N))
         self._varpi_cols = tuple(f"varpi{i + 1}" for i in range(lay.nu))
@@ -115,9 +115,8 @@ class ImsmcController:
         # p doubles as the data table: X(k), X(k−1), U(k−1) live in it, zero before k = 0
         self._p = np.zeros(lay.np)
         self._p[self._sl_xi] = self.config.xiT
-        self._comp = AccumulatedCompensator(lay.nu)
         self._w = self.setup.w0
-        self._s_prev: np.ndarray | None = None
+        self._s_prev, self._varpi, self._first = np.zeros(lay.nu), np.zeros(lay.nu), 1.0
         self._status: Counter[str] = Counter()
         self._counts = Counter(
             {**dict.fromkeys(COUNT_KEYS, 0), **({"rejected_steps": 0} if self._reject is not None else {})}
@@ -140,7 +139,7 @@ class ImsmcController:
         sp = self.problem.subproblems[sub]
         w = sp.expand(res.v, self._p) if np.isfinite(res.v).all() else None  # once per solve
         if w is not None:
-            self._last_point = (sub, w)
+            self._last_point = (sub, w.copy())  # w is changed in place by the μ0 rule
             if "G" in sp.blocks:  # what the solver proposed for G, accepted or not: a run-away surface
                 self._max_abs_G_tried = max(self._max_abs_G_tried, float(np.abs(w[self._sl_G]).max()))
         if res.usable and self._feas_tol is not None and w is not None and not self._feasible(w):
@@ -166,15 +165,14 @@ class ImsmcController:
         cfg, lay, p = self.config, self.layout, self._p
         lay.push_state(p, x)
         w_prev = self._w
-        s = sliding_variable(w_prev, x, lay, self._T)
-        if self._s_prev is not None:
-            self._comp.update(s, self._s_prev, float(w_prev[self._i_mu]), cfg.xiT)
-        varpi = self._comp.value
+        # the fused step's own Function: the two steps round alike
+        s, varpi, band = (a.copy() for a in self._surface(x, w_prev, self._s_prev, self._varpi, self._first))
+        self._first = 0.0
         p[self._sl_s] = s
         p[self._sl_varpi] = varpi
         p[self._sl_w] = w_prev
         p[self._sl_wprev] = w_prev  # ctx.w_prev: stays the previous step's w through the re-solve
-        in_band = math.sqrt(float(s @ s)) <= cfg.Omega
+        in_band = bool(band[0])
         warm = cfg.init == "warm"
         subs = self.problem.subproblems
         results: list[tuple[str, SolveResult]] = []
@@ -213,11 +211,14 @@ class ImsmcController:
         if w is None:
             self._counts["fallback_steps"] += 1
             w = w_prev.copy()
+        if self._diag is not None:  # diagnosed after the run (finish_columns), at the solve's p
+            sub, w_at = self._last_point or (results[-1][0], w)
+            self._diag_points.append((sub, w_at.copy(), p.copy(), w.copy()))
         u, _, _, J = self._law(w, p)
         u = u.copy()
         lay.push_input(p, u)
         self._w = w
-        self._s_prev = s
+        self._s_prev, self._varpi = s, varpi
         iters = sum(r.iters for _, r in results)
         self._iters += iters
         Gw = w[self._sl_G]
@@ -237,16 +238,19 @@ class ImsmcController:
         )
         extra.update(zip(self._varpi_cols, varpi.tolist(), strict=True))
         self._max_G_norm = max(self._max_G_norm, float(np.linalg.norm(Gw)))
-        if self._diag is not None:  # diagnosed after the run (finish_columns), not here
-            sub, w_at = self._last_point or (results[-1][0], w)
-            self._diag_points.append((sub, w_at.copy(), p.copy(), w.copy()))
         extra["solve_us"] = sum(r.time_s for _, r in results) * 1e6
         return StepOutput(u=u, s=s, extra=extra)
 
     def finish_columns(self) -> dict[str, list[Any]]:
         """The :attr:`deferred_columns` of every step so far, computed at once: the fused
         step's telemetry (:meth:`codesign.fused.FusedStep.columns`) and the diagnostics
-        (:meth:`codesign.diagnostics.StepDiagnoser.batch`)."""
+        (:meth:`codesign.diagnostics.StepDiagnoser.batch_columns`).
+
+        Returns
+        -------
+        dict
+            Column name → one value per step (``{}`` when nothing is deferred).
+        """
         cols: dict[str, list[Any]] = {}
         if self._fused is not None:
             cols = self._fused_finish()
@@ -279,6 +283,8 @@ class ImsmcController:
             subs = self.problem.subproblems
             if isinstance(pts, tuple):  # the fused step's arrays (FusedStep.columns)
                 names, W, P, Wu = pts
+            elif n == 0:
+                names, W, P, Wu = [], *(np.zeros((0, 1)) for _ in range(3))
             else:
                 names = [q[0] for q in pts]
                 W, P, Wu = (np.array([q[i] for q in pts]).reshape(n, -1) for i in (1, 2, 3))
@@ -328,7 +334,7 @@ def _engine(setup: ImsmcSetup) -> tuple[str, str | None]:
     want = setup.config.engine
     why = fused_reason(setup) if want != "python" else None
     if want == "fused" and why:
-        raise ConfigError("imsmc.engine", f"fused is not possible: {why}")
+        raise ConfigError("imsmc.engine", f"fused is not possible: {why}")  # the problem's checks
     return ("python", why) if want == "python" or why else ("fused", None)
 
 

@@ -48,7 +48,9 @@ __all__ = [
     "COLUMNS", "grid_cells", "grid_rows", "run_cell", "compare_rows", "markdown", "pivot_markdown", "run_compare",
 ]
 
-#: compare.csv columns (deterministic); ``median_solve_us`` goes to compare.timing.csv
+#: compare.csv columns (deterministic); ``median_solve_us`` goes to compare.timing.csv (the
+#: step's solves with the Python step, the whole compiled call with the fused one: see
+#: ``engine_used`` in each run's params)
 COLUMNS = (
     "case", "formulation", "solver", "init", "handling", "status", "settling_step", "iae",
     "chattering", "max_abs_u", "max_G_norm", "fallback_steps", "ill_posed_steps", "unattained_steps",
