@@ -4,8 +4,9 @@
 controller built once and reset by each run): the cost of one more step, without the fixed
 cost of a run (reset, summary, the diagnostics batch's call overhead). Each repeat times every
 configuration in turn (the better of two runs of each length), so that a change in the
-machine's load touches all of them; the median over repeats is reported, and the ratio to IPOPT's median with the same diagnostics
-setting (issue 14's target: IPOPT over Gauss-Newton ≥ 30× with default options).
+machine's load touches all of them; the median over repeats is reported, and the ratio to
+IPOPT's median with the same diagnostics setting (issue 14's target: IPOPT over Gauss-Newton
+≥ 30× with default options).
 """
 
 from __future__ import annotations
