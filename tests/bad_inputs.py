@@ -250,7 +250,7 @@ CATALOGUE: tuple[BadInput, ...] = (
          UNKNOWN),
     _run(
         "example1-case1", "--set", "imsmc.engine=fused", "--set", "imsmc.solver=ipopt",
-        message="imsmc.engine: fused needs gauss-newton or lm without reject (imsmc.solver is 'ipopt')",
+        message="imsmc.engine: fused is not possible: imsmc.solver 'ipopt' has no fused form (gauss-newton, lm)",
         category=UNKNOWN,
     ),
     _set("imsmc.fused_codegen=maybe", "imsmc.fused_codegen: expected true, false or 'auto', got 'maybe'",
