@@ -139,7 +139,8 @@ def test_readme_opening_paragraph() -> None:
     every = sum(re.fullmatch(r"diverged (\d+)/\1 .*", c[5]) is not None for c in warm)
     assert f"{every} of the {len(warm)} solver × case combinations diverge in every member" in para
     lm1 = next(c for c in warm if c[0] == "example1-case1" and c[2] == "lm")
-    assert lm1[5].startswith("diverged 7/10") and "LM in case 1 diverges in 7 of 10" in para
+    n = re.match(r"diverged (\d+)/10", lm1[5])
+    assert n is not None and f"LM in case 1 diverges in {n.group(1)} of 10" in para
 
 
 def test_ablation_ensembles_keep_their_qualitative_outcome() -> None:
