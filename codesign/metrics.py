@@ -31,7 +31,9 @@ from codesign.errors import ConfigError
 from codesign.params import nonnegative, param, parse_params, positive
 from codesign.plant import DisturbanceWindow
 
-__all__ = ["ClosedLoopRun", "MetricSettings", "MetricsConfig", "compute_metrics", "settled_from"]
+__all__ = [
+    "ClosedLoopRun", "MetricSettings", "MetricsConfig", "compute_metrics", "compute_metrics_many", "settled_from",
+]
 
 
 @dataclass(frozen=True)
@@ -104,16 +106,38 @@ class ClosedLoopRun(Protocol):
     stop_step: int | None
 
 
-def settled_from(norms: np.ndarray, start: int, end: int, tol: float) -> int | None:
-    """The first ``k`` in ``[start, end)`` with ``norms[j] ≤ tol`` for every ``j`` in ``[k, end)``."""
-    end = min(end, len(norms))
+def _settled_many(norms: np.ndarray, start: int, end: int, tol: float) -> list[int | None]:
+    """:func:`settled_from` for each row of ``norms`` (runs × samples)."""
+    end = min(end, norms.shape[1])
     if end <= start:
-        return None
-    above = np.nonzero(norms[start:end] > tol)[0]
-    if above.size == 0:
-        return start
-    k = start + int(above[-1]) + 1
-    return k if k < end else None
+        return [None] * len(norms)
+    above = norms[:, start:end] > tol
+    # the last sample above tol, counted from the end of the span (argmax: the first True)
+    last = (end - 1) - np.argmax(above[:, ::-1], axis=1)
+    return [
+        start if not hit else (k if k < end else None)
+        for hit, k in zip(above.any(axis=1).tolist(), (last + 1).tolist(), strict=True)
+    ]
+
+
+def settled_from(norms: np.ndarray, start: int, end: int, tol: float) -> int | None:
+    """The first ``k`` in ``[start, end)`` with ``norms[j] ≤ tol`` for every ``j`` in ``[k, end)``.
+
+    Parameters
+    ----------
+    norms : numpy.ndarray
+        One value per step (1-D).
+    start, end : int
+        The span searched (``end`` is cut to ``len(norms)``).
+    tol : float
+        The tolerance.
+
+    Returns
+    -------
+    int or None
+        The step, or ``None`` if the values do not stay within ``tol`` up to ``end``.
+    """
+    return _settled_many(np.asarray(norms)[None, :], start, end, tol)[0]
 
 
 def compute_metrics(traj: ClosedLoopRun, settings: MetricSettings) -> dict[str, Any]:
@@ -133,37 +157,76 @@ def compute_metrics(traj: ClosedLoopRun, settings: MetricSettings) -> dict[str, 
         ``chattering``, ``max_abs_u``, ``final_norm``, ``reaching_step`` and per window
         ``disturbances``.
     """
-    x, u, s, windows = traj.x, traj.u, traj.s, settings.windows
-    n = np.linalg.norm(x, axis=1)
+    return _stacked([traj], settings)[0]
+
+
+def compute_metrics_many(runs: Sequence[ClosedLoopRun], settings: MetricSettings) -> list[dict[str, Any]]:
+    """:func:`compute_metrics` of each run, computed on stacked arrays: runs of one shape
+    (a sweep's runs that did not diverge) share one set of NumPy calls. Same values, bit for
+    bit: every sum runs over the same contiguous samples in the same order as one run's.
+
+    Parameters
+    ----------
+    runs : sequence of ClosedLoopRun
+        The runs.
+    settings : MetricSettings
+        Tolerance, band and disturbance windows, shared by the runs.
+
+    Returns
+    -------
+    list of dict
+        One :func:`compute_metrics` dict per run, in order.
+    """
+    out: list[dict[str, Any] | None] = [None] * len(runs)
+    by_shape: dict[tuple[Any, ...], list[int]] = {}
+    for i, r in enumerate(runs):
+        by_shape.setdefault((np.shape(r.x), np.shape(r.u), np.shape(r.s)), []).append(i)
+    for idx in by_shape.values():
+        for i, m in zip(idx, _stacked([runs[i] for i in idx], settings), strict=True):
+            out[i] = m
+    return [m for m in out if m is not None]
+
+
+def _stacked(runs: Sequence[ClosedLoopRun], settings: MetricSettings) -> list[dict[str, Any]]:
+    """The metrics of runs of one shape. One run is a view (``x[None]``, its own memory
+    layout); several are stacked C-contiguous, each run's samples contiguous as in its own
+    array, so the reductions (NumPy's pairwise sums) add the same numbers in the same order."""
+    def stack(name: str) -> np.ndarray:
+        arrays = [np.asarray(getattr(r, name)) for r in runs]
+        return arrays[0][None] if len(arrays) == 1 else np.stack(arrays)
+
+    X, U, S, windows, M = stack("x"), stack("u"), stack("s"), settings.windows, len(runs)
+    n = np.linalg.norm(X, axis=2)
     starts = [w.start for w in windows]
-    first_dist = starts[0] if starts else len(n)
-    out: dict[str, Any] = {
-        "status": traj.status,
-        "stop_step": traj.stop_step,
-        "settling_step": settled_from(n, 0, first_dist, settings.tol),
-        "iae": float(n.sum()),
-        "ise": float((n**2).sum()),
-        "energy": float((u**2).sum()),
-        "chattering": float(np.abs(np.diff(u, axis=0)).sum()),
-        "max_abs_u": float(np.abs(u).max()) if u.size else 0.0,
-        "final_norm": float(n[-1]),
+    first_dist = starts[0] if starts else n.shape[1]
+    au = np.abs(U)
+    cols: dict[str, list[Any]] = {
+        "status": [r.status for r in runs],
+        "stop_step": [r.stop_step for r in runs],
+        "settling_step": _settled_many(n, 0, first_dist, settings.tol),
+        "iae": n.sum(axis=1).tolist(),
+        "ise": (n**2).sum(axis=1).tolist(),
+        "energy": (U**2).sum(axis=(1, 2)).tolist(),
+        "chattering": np.abs(np.diff(U, axis=1)).sum(axis=(1, 2)).tolist(),
+        "max_abs_u": au.max(axis=(1, 2)).tolist() if U.size else [0.0] * M,
+        "final_norm": n[:, -1].tolist(),
     }
-    sn = np.linalg.norm(s, axis=1)
-    hit = np.nonzero(sn <= settings.Omega)[0]
-    out["reaching_step"] = int(hit[0]) if hit.size else None
+    hit = np.linalg.norm(S, axis=2) <= settings.Omega
+    first = np.argmax(hit, axis=1).tolist() if hit.shape[1] else [0] * M
+    cols["reaching_step"] = [k if h else None for k, h in zip(first, hit.any(axis=1).tolist(), strict=True)]
     per_window = []
     for w in windows:
-        nxt = min([a for a in starts if a > w.stop], default=len(n))
-        seg = n[w.start : nxt]
-        rec = settled_from(n, w.stop + 1, nxt, settings.tol)
-        per_window.append(
-            {
-                "start": w.start,
-                "stop": w.stop,
-                "peak": float(seg.max()) if seg.size else None,
-                "recovery_step": rec,
-                "recovery_steps": None if rec is None else rec - w.stop,
-            }
-        )
-    out["disturbances"] = per_window
-    return out
+        nxt = min([a for a in starts if a > w.stop], default=n.shape[1])
+        seg = n[:, w.start : nxt]
+        peaks = seg.max(axis=1).tolist() if seg.shape[1] else [None] * M
+        recs = _settled_many(n, w.stop + 1, nxt, settings.tol)
+        per_window.append([
+            {"start": w.start, "stop": w.stop, "peak": p, "recovery_step": rec,
+             "recovery_steps": None if rec is None else rec - w.stop}
+            for p, rec in zip(peaks, recs, strict=True)
+        ])
+    keys = list(cols)
+    return [
+        {**{k: cols[k][i] for k in keys}, "disturbances": [pw[i] for pw in per_window]}
+        for i in range(M)
+    ]

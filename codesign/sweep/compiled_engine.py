@@ -12,7 +12,7 @@ import dataclasses
 import hashlib
 import json
 import warnings
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -20,7 +20,7 @@ import numpy as np
 from codesign.compiled import COMPILED_SOLVERS, CompiledImsmc, disturbance_sequence
 from codesign.errors import CodesignError
 from codesign.imsmc_setup import ImsmcConfig
-from codesign.metrics import compute_metrics
+from codesign.metrics import compute_metrics_many
 from codesign.params import parse_params
 from codesign.plant import DisturbanceWindow, Plant, as_matrix
 
@@ -50,18 +50,58 @@ def _python_result(python: PythonEngine | None, config: Mapping[str, Any]) -> di
     return {"status": r["status"], "metrics": r["metrics"], "error": r["error"], "engine": "python"}
 
 
-def _variant(study: Any, table: Mapping[str, Any]) -> tuple[Plant, np.ndarray]:
+def _variant(study: Any, delta: Any, x0: Any, windows: Sequence[Mapping[str, Any]]) -> tuple[Plant, np.ndarray]:
     """The plant and x(0) of a run that differs from ``study`` only in Δ, x(0) and the
     disturbance (what :func:`_structure_key` leaves out), without rebuilding the study."""
     plant = study.plant
-    delta = as_matrix(table.get("delta", 0.0), "delta", plant.delta.shape)
-    x0 = as_matrix(table["x0"], "x0", (plant.nx, 1)).ravel()
-    windows = tuple(
-        DisturbanceWindow(int(w["start"]), int(w["stop"]),
-                          tuple(float(v) for v in np.ravel(w["value"])))
-        for w in table.get("disturbance", [])
+    windows_t = tuple(
+        DisturbanceWindow(int(w["start"]), int(w["stop"]), tuple(float(v) for v in np.ravel(w["value"])))
+        for w in windows
     )
-    return dataclasses.replace(plant, delta=delta, disturbance=windows), x0
+    return (dataclasses.replace(plant, delta=as_matrix(delta, "delta", plant.delta.shape), disturbance=windows_t),
+            as_matrix(x0, "x0", (plant.nx, 1)).ravel())
+
+
+#: the study fields a run config's ``set`` may write that are also its own axes
+_AXES = ("delta", "x0", "disturbance")
+
+
+def _members(
+    base: dict[str, Any], configs: list[dict[str, Any]], results: list[dict[str, Any] | None]
+) -> dict[str, tuple[dict[str, Any], list[tuple[int, tuple[Any, Any, Any]]]]]:
+    """Configs grouped by structure: ``key → (a run table, [(index, (Δ, x(0), windows))])``.
+
+    Configs with one controller and one ``set`` have one structure: the run table
+    (:func:`codesign.sweep.grid.run_table`) is built for the first of them only, the others
+    take Δ, x(0) and the scaled windows from their config (what ``run_table`` would write),
+    unless ``set`` writes one of those fields. A config that cannot be built is a failed row.
+    """
+    from codesign.sweep.grid import run_table, scaled_disturbance
+
+    groups: dict[str, tuple[dict[str, Any], list[tuple[int, tuple[Any, Any, Any]]]]] = {}
+    seen: dict[str, str] = {}  # controller and set → structure key
+    for i, cfg in enumerate(configs):
+        try:
+            try:
+                kind: str | None = json.dumps([cfg["controller"], cfg["set"]], sort_keys=True)
+            except TypeError:  # not plain JSON: this config gets its own run table
+                kind = None
+            own = any(str(k).split(".", 1)[0] in _AXES for k in cfg["set"])
+            if kind is not None and kind in seen and not own:
+                key = seen[kind]
+                parts = (cfg["delta"], cfg["x0"],
+                         scaled_disturbance(base.get("disturbance", []), cfg["disturbance_scale"]))
+            else:
+                table = run_table(base, cfg)
+                key = _structure_key(table)
+                if kind is not None:
+                    seen.setdefault(kind, key)
+                groups.setdefault(key, (table, []))
+                parts = (table.get("delta", 0.0), table["x0"], table.get("disturbance", []))
+            groups[key][1].append((i, parts))
+        except Exception as exc:  # a config that cannot be built is a failed row, not a lost batch
+            results[i] = _failed(exc)
+    return groups
 
 
 def _failed(exc: BaseException) -> dict[str, Any]:
@@ -97,22 +137,14 @@ def run_batch(
         One result per config, in order.
     """
     from codesign.study import build_study
-    from codesign.sweep.grid import run_table
 
     results: list[dict[str, Any] | None] = [None] * len(configs)
-    groups: dict[str, list[tuple[int, dict[str, Any]]]] = {}
-    for i, cfg in enumerate(configs):
-        try:
-            table = run_table(base, cfg)
-            groups.setdefault(_structure_key(table), []).append((i, table))
-        except Exception as exc:  # a config that cannot be built is a failed row, not a lost batch
-            results[i] = _failed(exc)
-    for key, members in groups.items():
+    for key, (table, members) in _members(base, configs, results).items():
         try:
             if key not in _CACHE:  # one study build per structure and process, not per chunk
                 with warnings.catch_warnings(), np.errstate(all="ignore"):
                     warnings.simplefilter("ignore")
-                    study = build_study(members[0][1], warn=False)
+                    study = build_study(table, warn=False)
                     params = parse_params(
                         ImsmcConfig, study.controller_params.get("imsmc"), prefix="imsmc"
                     )
@@ -132,27 +164,36 @@ def run_batch(
                 results[i] = _python_result(python, configs[i])
             continue
         runs_in: list[tuple[int, Plant, np.ndarray]] = []
-        for i, table in members:
+        for i, (delta, x0, windows) in members:
             try:
-                runs_in.append((i, *_variant(study, table)))
+                runs_in.append((i, *_variant(study, delta, x0, windows)))
             except Exception as exc:
                 results[i] = _failed(exc)
         try:
+            fseq: dict[tuple[DisturbanceWindow, ...], np.ndarray] = {}  # one f(0…K−1) per window set
+            for _, pl, _ in runs_in:
+                if pl.disturbance not in fseq:
+                    fseq[pl.disturbance] = disturbance_sequence(pl, law.steps)
             with np.errstate(all="ignore"):
                 runs = law.run_many(
                     np.array([x0 for _, _, x0 in runs_in]).reshape(-1, law.layout.nx),
                     np.array([pl.A_true.ravel(order="F") for _, pl, _ in runs_in]),
-                    np.array([disturbance_sequence(pl, law.steps) for _, pl, _ in runs_in]),
+                    np.array([fseq[pl.disturbance] for _, pl, _ in runs_in]),
                     divergence=study.divergence,
                 )
         except Exception as exc:
             for i, _, _ in runs_in:
                 results[i] = _failed(exc)
             continue
-        for (i, plant, _), run in zip(runs_in, runs, strict=True):
-            metrics = compute_metrics(run, study.metric_settings(plant))
-            metrics.update(law.summary(run))
-            results[i] = {"status": run.status, "metrics": metrics, "error": None,
-                          "engine": "compiled"}
+        # the metrics of the runs with one set of windows at once (compute_metrics_many)
+        by_windows: dict[tuple[DisturbanceWindow, ...], list[int]] = {}
+        for j, (_, pl, _) in enumerate(runs_in):
+            by_windows.setdefault(pl.disturbance, []).append(j)
+        for js in by_windows.values():
+            settings = study.metric_settings(runs_in[js[0]][1])
+            for j, metrics in zip(js, compute_metrics_many([runs[j] for j in js], settings), strict=True):
+                metrics.update(law.summary(runs[j]))
+                results[runs_in[j][0]] = {"status": runs[j].status, "metrics": metrics, "error": None,
+                                          "engine": "compiled"}
     return [r if r is not None else _failed(RuntimeError("not run")) for r in results]
 

@@ -4,8 +4,12 @@ Every executor takes chunks of ``(config_hash, config)`` pairs and yields, chunk
 they finish, one result dict per run::
 
     {"config_hash", "config", "status": "ok" | "diverged" | "failed", "metrics": dict | None,
-     "error": str | None, "wall_s", "started", "finished", "worker": "host:pid",
-     "engine", "trajectory": bytes | None}
+     "metrics_json": str | None, "error": str | None, "wall_s", "started", "finished",
+     "worker": "host:pid", "engine", "trajectory": bytes | None}
+
+``metrics`` is plain JSON (non-finite numbers as ``None``); ``metrics_json`` its text as the
+store writes it, serialised once in the worker (:func:`codesign.sweep.store.plain_metrics`;
+optional: the store serialises ``metrics`` when it is absent).
 
 A run never raises: an exception becomes ``status = "failed"`` with ``"Type: first line"``.
 Workers only compute; the parent alone writes the store.
@@ -33,8 +37,7 @@ import numpy as np
 
 from codesign.errors import CodesignError
 from codesign.sweep import lifeline
-from codesign.sweep.store import utc_now
-from codesign.tables import jsonable
+from codesign.sweep.store import plain_metrics, utc_now
 
 __all__ = [
     "Item",
@@ -112,7 +115,7 @@ def run_one(base: Mapping[str, Any], item: Item, keep_trajectory: bool = False) 
             warnings.simplefilter("ignore")  # Δ beyond ΔᵀΔ ≤ I is the point of a sweep
             study = build_study(run_table(base, config), warn=False)
             run = run_controller(study, config["controller"])
-        out["metrics"] = jsonable(run.metrics, finite=True)
+        out["metrics"], out["metrics_json"] = plain_metrics(run.metrics)
         out["status"] = "diverged" if run.metrics["status"] == "diverged" else "ok"
         if keep_trajectory:
             out["trajectory"] = _trajectory_blob(run.trajectory)
@@ -167,12 +170,14 @@ def run_chunk(
                 failed_result(item, f"CompiledEngine: unknown status {status!r}", engine)
             )
             continue
+        metrics, text = plain_metrics(o.get("metrics"))
         results.append(
             {
                 "config_hash": item[0],
                 "config": item[1],
                 "status": status,
-                "metrics": None if o.get("metrics") is None else jsonable(o["metrics"], finite=True),
+                "metrics": metrics,
+                "metrics_json": text,
                 "error": o.get("error"),
                 "wall_s": wall,
                 "started": started,

@@ -55,6 +55,7 @@ __all__ = [
     "grid_values",
     "expand",
     "run_table",
+    "scaled_disturbance",
     "delta_value",
     "sweep_size",
 ]
@@ -63,6 +64,15 @@ __all__ = [
 def canonical(value: Any) -> Any:
     """JSON-able form with one spelling per value: numpy to Python, tuples to lists,
     ``-0.0`` to ``0.0``; non-finite floats are refused (they have no JSON spelling)."""
+    kind = type(value)  # the plain types first, by identity: a sweep canonicalises every config
+    if kind is float and math.isfinite(value):
+        return value + 0.0  # -0.0 + 0.0 == 0.0
+    if kind is str or kind is int or kind is bool or value is None:
+        return value
+    if kind is list:
+        return [canonical(v) for v in value]
+    if kind is dict:
+        return {str(k): canonical(v) for k, v in value.items()}
     if isinstance(value, Mapping):
         return {str(k): canonical(v) for k, v in value.items()}
     if isinstance(value, np.ndarray):
@@ -205,20 +215,42 @@ def run_table(base: Mapping[str, Any], config: Mapping[str, Any]) -> dict[str, A
     raw["controllers"] = [config["controller"]]
     raw["delta"] = config["delta"]
     raw["x0"] = config["x0"]
-    scale = float(config["disturbance_scale"])
     windows = raw.get("disturbance", [])
+    scaled = scaled_disturbance(windows, config["disturbance_scale"])
+    if scaled is not windows:
+        raw["disturbance"] = scaled
+    for key, value in config["set"].items():
+        _assign(raw, key, value)
+    return raw
+
+
+def scaled_disturbance(windows: Any, scale: Any) -> Any:
+    """A study's ``disturbance`` windows with every value times ``scale`` (``0``: none;
+    ``1``: ``windows`` itself, not a copy).
+
+    Parameters
+    ----------
+    windows : list of dict
+        The ``[[disturbance]]`` tables.
+    scale : float
+        The run config's ``disturbance_scale``.
+
+    Returns
+    -------
+    list of dict
+        The scaled windows.
+    """
+    scale = float(scale)
     if scale == 0.0:
-        raw["disturbance"] = []
-    elif scale != 1.0 and isinstance(windows, list):
-        raw["disturbance"] = [
+        return []
+    if scale != 1.0 and isinstance(windows, list):
+        return [
             {**w, "value": [scale * float(v) for v in np.ravel(w["value"])]}
             if isinstance(w, dict)
             else w
             for w in windows
         ]
-    for key, value in config["set"].items():
-        _assign(raw, key, value)
-    return raw
+    return windows
 
 
 def delta_value(delta: Any) -> float:
@@ -316,6 +348,8 @@ def expand(spec: SweepSpec) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     else:
         x0s = [_floats(study.x0.tolist())]
 
+    deltas_c, x0s_c = canonical(deltas), canonical(x0s)
+    scales_c = [canonical(float(a)) for a in spec.disturbance_scales]
     configs: list[dict[str, Any]] = []
     for name in names:
         axes = [
@@ -334,10 +368,15 @@ def expand(spec: SweepSpec) -> tuple[dict[str, Any], list[dict[str, Any]]]:
                 "set": sets,
             }
             build_study(run_table(base, probe), warn=False)  # bad --vary values fail here
-            for delta, x0, scale in itertools.product(deltas, x0s, spec.disturbance_scales):
-                configs.append(
-                    canonical(
-                        {**probe, "delta": delta, "x0": x0, "disturbance_scale": float(scale)}
-                    )
-                )
+            # canonical(config) part by part: each axis value is canonicalised once, not once
+            # per config (the same dict, key for key; each config gets its own lists)
+            head = canonical(probe)
+            for delta, x0, scale in itertools.product(deltas_c, x0s_c, scales_c):
+                configs.append({**head, "delta": _fresh(delta), "x0": _fresh(x0), "disturbance_scale": scale,
+                                "set": dict(head["set"])})
     return base, configs
+
+
+def _fresh(value: Any) -> Any:
+    """A copy of nested lists (Δ, x(0)): configs share no mutable value."""
+    return [_fresh(v) for v in value] if type(value) is list else value

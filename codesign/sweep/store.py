@@ -43,9 +43,12 @@ from pathlib import Path
 from typing import Any
 
 from codesign.errors import CodesignError
-from codesign.sweep.grid import canonical_json
+from codesign.sweep.grid import canonical, canonical_json
+from codesign.tables import jsonable
 
-__all__ = ["SweepStore", "open_readonly", "real_store_path", "store_uri", "SCHEMA_VERSION", "utc_now"]
+__all__ = [
+    "SweepStore", "open_readonly", "real_store_path", "store_uri", "SCHEMA_VERSION", "utc_now", "plain_metrics",
+]
 
 SCHEMA_VERSION = "1"
 
@@ -352,24 +355,72 @@ class SweepStore:
         return self.conn.total_changes - before
 
 
+def _plain(value: Any) -> bool:
+    """Whether ``value`` is already what :func:`codesign.tables.jsonable` returns: dicts with
+    string keys, lists, str, int, float, bool and None, of exactly those types."""
+    kind = type(value)
+    if kind is dict:
+        return all(type(k) is str and _plain(v) for k, v in value.items())
+    if kind is list:
+        return all(_plain(v) for v in value)
+    return kind is float or kind is str or kind is int or kind is bool or value is None
+
+
+def plain_metrics(metrics: Any) -> tuple[Any, str | None]:
+    """A run's metrics as results carry them and as the store writes them, serialised once:
+    ``(jsonable(metrics, finite=True), its JSON text)``, the text sorted and strict (a
+    non-finite number is ``null``); ``(None, None)`` for no metrics. An engine's metrics that
+    are plain already (the compiled engine's) are not copied.
+
+    Parameters
+    ----------
+    metrics : dict or None
+        The metrics.
+
+    Returns
+    -------
+    tuple of (dict or None, str or None)
+        The plain metrics and the ``metrics`` column's text.
+    """
+    if metrics is None:
+        return None, None
+    if _plain(metrics):
+        try:
+            return metrics, json.dumps(metrics, sort_keys=True, allow_nan=False)
+        except ValueError:  # a non-finite float: jsonable makes it None
+            pass
+    plain = jsonable(metrics, finite=True)
+    return plain, json.dumps(plain, sort_keys=True, allow_nan=False)
+
+
+def _dumps(value: Any) -> str:
+    """:func:`codesign.sweep.grid.canonical_json` of a value already :func:`canonical`."""
+    return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
 def _row(sweep_id: str, r: Mapping[str, Any]) -> tuple[Any, ...]:
     from codesign.sweep.grid import delta_value
 
     cfg = r["config"]
+    canon = canonical(cfg)  # once: delta, x0 and params are its parts
     metrics = r.get("metrics")
     settling = metrics.get("settling_step") if isinstance(metrics, Mapping) else None
+    if "metrics_json" in r:  # serialised by the worker (plain_metrics)
+        text = r["metrics_json"]
+    else:
+        text = None if metrics is None else json.dumps(metrics, sort_keys=True, allow_nan=False)
     return (
         r["config_hash"],
         sweep_id,
         cfg["controller"],
-        canonical_json(cfg["delta"]),
+        _dumps(canon["delta"]),
         delta_value(cfg["delta"]),
-        canonical_json(cfg["x0"]),
+        _dumps(canon["x0"]),
         float(cfg["disturbance_scale"]),
-        canonical_json(cfg),
+        _dumps(canon),
         r["status"],
         settling,
-        None if metrics is None else json.dumps(metrics, sort_keys=True, allow_nan=False),
+        text,
         r.get("error"),
         r.get("wall_s"),
         r.get("started"),
