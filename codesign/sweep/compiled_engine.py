@@ -50,15 +50,18 @@ def _python_result(python: PythonEngine | None, config: Mapping[str, Any]) -> di
     return {"status": r["status"], "metrics": r["metrics"], "error": r["error"], "engine": "python"}
 
 
-def _variant(study: Any, delta: Any, x0: Any, windows: Sequence[Mapping[str, Any]]) -> tuple[Plant, np.ndarray]:
-    """The plant and x(0) of a run that differs from ``study`` only in Δ, x(0) and the
-    disturbance (what :func:`_structure_key` leaves out), without rebuilding the study."""
-    plant = study.plant
-    windows_t = tuple(
+def _windows(windows: Sequence[Mapping[str, Any]]) -> tuple[DisturbanceWindow, ...]:
+    return tuple(
         DisturbanceWindow(int(w["start"]), int(w["stop"]), tuple(float(v) for v in np.ravel(w["value"])))
         for w in windows
     )
-    return (dataclasses.replace(plant, delta=as_matrix(delta, "delta", plant.delta.shape), disturbance=windows_t),
+
+
+def _variant(study: Any, delta: Any, x0: Any, windows: tuple[DisturbanceWindow, ...]) -> tuple[Plant, np.ndarray]:
+    """The plant and x(0) of a run that differs from ``study`` only in Δ, x(0) and the
+    disturbance (what :func:`_structure_key` leaves out), without rebuilding the study."""
+    plant = study.plant
+    return (dataclasses.replace(plant, delta=as_matrix(delta, "delta", plant.delta.shape), disturbance=windows),
             as_matrix(x0, "x0", (plant.nx, 1)).ravel())
 
 
@@ -80,6 +83,7 @@ def _members(
 
     groups: dict[str, tuple[dict[str, Any], list[tuple[int, tuple[Any, Any, Any]]]]] = {}
     seen: dict[str, str] = {}  # controller and set → structure key
+    scaled: dict[float, Any] = {}  # disturbance scale → windows (one list per scale)
     for i, cfg in enumerate(configs):
         try:
             try:
@@ -89,8 +93,14 @@ def _members(
             own = any(str(k).split(".", 1)[0] in _AXES for k in cfg["set"])
             if kind is not None and kind in seen and not own:
                 key = seen[kind]
-                parts = (cfg["delta"], cfg["x0"],
-                         scaled_disturbance(base.get("disturbance", []), cfg["disturbance_scale"]))
+                scale = cfg["disturbance_scale"]
+                if type(scale) is not float:  # a float scale is a dict key; anything else is not shared
+                    windows = scaled_disturbance(base.get("disturbance", []), scale)
+                elif scale in scaled:
+                    windows = scaled[scale]
+                else:
+                    windows = scaled[scale] = scaled_disturbance(base.get("disturbance", []), scale)
+                parts = (cfg["delta"], cfg["x0"], windows)
             else:
                 table = run_table(base, cfg)
                 key = _structure_key(table)
@@ -164,9 +174,12 @@ def run_batch(
                 results[i] = _python_result(python, configs[i])
             continue
         runs_in: list[tuple[int, Plant, np.ndarray]] = []
+        built: dict[int, tuple[DisturbanceWindow, ...]] = {}  # id of a windows list (alive in members) → its windows
         for i, (delta, x0, windows) in members:
             try:
-                runs_in.append((i, *_variant(study, delta, x0, windows)))
+                if id(windows) not in built:
+                    built[id(windows)] = _windows(windows)
+                runs_in.append((i, *_variant(study, delta, x0, built[id(windows)])))
             except Exception as exc:
                 results[i] = _failed(exc)
         try:

@@ -355,15 +355,25 @@ class SweepStore:
         return self.conn.total_changes - before
 
 
+_SCALARS = frozenset({float, str, int, bool, type(None)})
+
+
 def _plain(value: Any) -> bool:
     """Whether ``value`` is already what :func:`codesign.tables.jsonable` returns: dicts with
-    string keys, lists, str, int, float, bool and None, of exactly those types."""
+    string keys, lists, str, int, float, bool and None, of exactly those types (leaves are
+    checked in the loop, not by a call each: a metrics dict has ~35 of them)."""
     kind = type(value)
     if kind is dict:
-        return all(type(k) is str and _plain(v) for k, v in value.items())
+        for k, v in value.items():  # noqa: SIM110 (a loop, not all(): no generator per container)
+            if type(k) is not str or (type(v) not in _SCALARS and not _plain(v)):
+                return False
+        return True
     if kind is list:
-        return all(_plain(v) for v in value)
-    return kind is float or kind is str or kind is int or kind is bool or value is None
+        for v in value:  # noqa: SIM110
+            if type(v) not in _SCALARS and not _plain(v):
+                return False
+        return True
+    return kind in _SCALARS
 
 
 def plain_metrics(metrics: Any) -> tuple[Any, str | None]:
