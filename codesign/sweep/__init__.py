@@ -66,8 +66,12 @@ MAX_CHUNK = {"python": 16, "compiled": 256}
 
 def auto_chunk_size(pending: int, workers: int, engine: str = "python") -> int:
     """Runs per task: about 8 tasks per worker, at most :data:`MAX_CHUNK` runs of the engine
-    (a SIGKILL loses at most the in-flight chunks, and the progress bar moves)."""
-    return max(1, min(MAX_CHUNK.get(engine, 16), pending // max(1, 8 * workers)))
+    (a SIGKILL loses at most the in-flight chunks, and the progress bar moves), evened out
+    over that many chunks (10,000 runs: 40 × 250, not 39 × 256 + 16; a compiled worker builds
+    one batched function per chunk size, ~0.1 s each)."""
+    size = max(1, min(MAX_CHUNK.get(engine, 16), pending // max(1, 8 * workers)))
+    chunks = -(-pending // size)
+    return max(1, -(-pending // chunks)) if chunks else size
 
 
 def chunked(items: Sequence[Item], size: int) -> list[list[Item]]:

@@ -242,7 +242,12 @@ class ProcessExecutor:
         )
         if "forkserver" in methods:  # the forkserver dies with this process (.lifeline)
             os.environ[lifeline.ENV] = str(os.getpid())  # not inherited from a parent codesign
-            self._ctx.set_forkserver_preload(["codesign.sweep.lifeline"])
+            # imported once there, not once per worker (.preload); started now, so that its
+            # imports overlap the caller's set-up before the first pool
+            self._ctx.set_forkserver_preload(["codesign.sweep.lifeline", "codesign.sweep.preload"])
+            from multiprocessing import forkserver
+
+            forkserver.ensure_running()
 
     def run(
         self,
