@@ -57,12 +57,25 @@ def _windows(windows: Sequence[Mapping[str, Any]]) -> tuple[DisturbanceWindow, .
     )
 
 
-def _variant(study: Any, delta: Any, x0: Any, windows: tuple[DisturbanceWindow, ...]) -> tuple[Plant, np.ndarray]:
+def _matrix(memo: dict[str, np.ndarray], value: Any, name: str, shape: tuple[int, int]) -> np.ndarray:
+    """:func:`codesign.plant.as_matrix`, once per distinct float or list of floats of a batch
+    (a chunk repeats each Δ and x(0) of a grid; ``repr`` keeps ``-0.0`` apart from ``0.0``)."""
+    plain = type(value) is float or (type(value) is list and all(type(v) is float for v in value))
+    if not plain:
+        return as_matrix(value, name, shape)
+    key = repr(value)
+    if key not in memo:
+        memo[key] = as_matrix(value, name, shape)
+    return memo[key]
+
+
+def _variant(study: Any, delta: Any, x0: Any, windows: tuple[DisturbanceWindow, ...],
+             memo: tuple[dict[str, np.ndarray], dict[str, np.ndarray]]) -> tuple[Plant, np.ndarray]:
     """The plant and x(0) of a run that differs from ``study`` only in Δ, x(0) and the
     disturbance (what :func:`_structure_key` leaves out), without rebuilding the study."""
     plant = study.plant
-    return (dataclasses.replace(plant, delta=as_matrix(delta, "delta", plant.delta.shape), disturbance=windows),
-            as_matrix(x0, "x0", (plant.nx, 1)).ravel())
+    return (dataclasses.replace(plant, delta=_matrix(memo[0], delta, "delta", plant.delta.shape), disturbance=windows),
+            _matrix(memo[1], x0, "x0", (plant.nx, 1)).ravel())
 
 
 #: the study fields a run config's ``set`` may write that are also its own axes
@@ -175,11 +188,12 @@ def run_batch(
             continue
         runs_in: list[tuple[int, Plant, np.ndarray]] = []
         built: dict[int, tuple[DisturbanceWindow, ...]] = {}  # id of a windows list (alive in members) → its windows
+        memo: tuple[dict[str, np.ndarray], dict[str, np.ndarray]] = ({}, {})  # Δ, x(0) matrices (read only)
         for i, (delta, x0, windows) in members:
             try:
                 if id(windows) not in built:
                     built[id(windows)] = _windows(windows)
-                runs_in.append((i, *_variant(study, delta, x0, built[id(windows)])))
+                runs_in.append((i, *_variant(study, delta, x0, built[id(windows)], memo)))
             except Exception as exc:
                 results[i] = _failed(exc)
         try:
