@@ -51,11 +51,12 @@ def main(args: argparse.Namespace) -> int:
 
     from codesign.sweep import run_sweep
     from codesign.sweep.grid import expand
-    from codesign.sweep.options import make_executor, spec_from_args
+    from codesign.sweep.options import make_executor, prestart_workers, spec_from_args
     from codesign.sweep.store import real_store_path
 
     spec = spec_from_args(args)
     real_store_path(args.store)
+    prestart_workers(args)  # the workers' imports beside expand's
     expanded = expand(spec)  # study and run-config errors come first, before any connection
     executor, workers = make_executor(args)
     try:

@@ -47,6 +47,7 @@ __all__ = [
     "DaskExecutor",
     "run_one",
     "run_chunk",
+    "start_forkserver",
     "check_engine",
     "failed_result",
     "ENGINES",
@@ -218,6 +219,27 @@ class SerialExecutor:
             yield run_chunk(base, chunk, engine, keep_trajectory)
 
 
+def start_forkserver() -> bool:
+    """Start the local workers' forkserver now, if the platform has one (idempotent): it
+    imports :mod:`.lifeline` (it dies with this process) and :mod:`.preload` (what every worker
+    imports, once there instead of once per worker), beside whatever this process does next.
+
+    Returns
+    -------
+    bool
+        Whether there is a forkserver (else workers are spawned).
+    """
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return False
+    from multiprocessing import forkserver
+
+    os.environ[lifeline.ENV] = str(os.getpid())  # not inherited from a parent codesign
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["codesign.sweep.lifeline", "codesign.sweep.preload"])
+    forkserver.ensure_running()
+    return True
+
+
 class ProcessExecutor:
     """Local worker processes (``forkserver``: workers share no file descriptor, lock or
     SQLite handle with the parent).
@@ -236,18 +258,7 @@ class ProcessExecutor:
         self.jobs = max(1, jobs or os.cpu_count() or 1)
         # same signature as run_chunk; a seam for fault-injection tests
         self.task = task or run_chunk
-        methods = multiprocessing.get_all_start_methods()
-        self._ctx = multiprocessing.get_context(
-            "forkserver" if "forkserver" in methods else "spawn"
-        )
-        if "forkserver" in methods:  # the forkserver dies with this process (.lifeline)
-            os.environ[lifeline.ENV] = str(os.getpid())  # not inherited from a parent codesign
-            # imported once there, not once per worker (.preload); started now, so that its
-            # imports overlap the caller's set-up before the first pool
-            self._ctx.set_forkserver_preload(["codesign.sweep.lifeline", "codesign.sweep.preload"])
-            from multiprocessing import forkserver
-
-            forkserver.ensure_running()
+        self._ctx = multiprocessing.get_context("forkserver" if start_forkserver() else "spawn")
 
     def run(
         self,

@@ -12,7 +12,7 @@ from typing import Any
 from codesign.errors import ConfigError
 from codesign.sweep.grid import SweepSpec, parse_range, parse_values
 
-__all__ = ["spec_from_args", "make_executor", "MAX_SEED", "NOT_AXES"]
+__all__ = ["spec_from_args", "make_executor", "prestart_workers", "MAX_SEED", "NOT_AXES"]
 
 MAX_SEED = 2**63 - 1  # numpy's generators take any int >= 0; SQLite stores 64-bit integers
 #: keys ``--vary`` refuses, and why (they would have no effect)
@@ -116,3 +116,23 @@ def make_executor(args: argparse.Namespace) -> tuple[Any, int]:
         return SerialExecutor(), 1
     executor = ProcessExecutor(args.jobs or None)
     return executor, executor.jobs
+
+
+def prestart_workers(args: argparse.Namespace) -> None:
+    """When the options ask for local worker processes, start their forkserver now, so that
+    its imports (~0.5 s) run while the caller expands and validates the sweep; it only imports
+    modules and dies with this process, so an input error still stops everything at once.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        As parsed by :mod:`codesign.commands.sweep`.
+
+    Returns
+    -------
+    None
+    """
+    from codesign.sweep.executors import start_forkserver
+
+    if not args.dask and args.jobs != 1:
+        start_forkserver()
