@@ -196,3 +196,18 @@ def test_small_compiled_sweep_stores_the_per_run_rows(tmp_path: Path, monkeypatc
     assert len(got) == len(configs) == 27
     assert {r[6] for r in got.values()} == {"ok", "diverged"}
     assert got == expected
+
+
+def test_worker_preload_imports_and_chunks_are_even() -> None:
+    """The forkserver's preload must import (the forkserver ignores an ImportError, which
+    would only cost time) and leave the controllers loaded; 10,000 runs make 40 chunks of 250."""
+    import importlib
+
+    from codesign.controllers.base import CONTROLLERS
+    from codesign.sweep import auto_chunk_size, chunked
+
+    importlib.import_module("codesign.sweep.preload")
+    assert "imsmc" in CONTROLLERS and "lqr" in CONTROLLERS
+    size = auto_chunk_size(10_000, 2, "compiled")
+    assert size == 250 and {len(c) for c in chunked(list(range(10_000)), size)} == {250}
+    assert auto_chunk_size(0, 2) == 1 and auto_chunk_size(1000, 2) == 16
