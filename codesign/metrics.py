@@ -4,6 +4,8 @@
 and ``stop_step`` (:class:`codesign.simulate.Trajectory`, the compiled loop's runs);
 ``settings`` holds the settling tolerance, the band on ``s`` and the disturbance windows,
 built from a study by :meth:`codesign.study.Study.metric_settings`.
+``compute_metrics_many(runs, settings)`` gives the same dicts, bit for bit, for many runs at
+once (stacked arrays: a sweep's chunk); ``compute_metrics`` is that code on one run.
 
 With ``n(k) = ‖x(k)‖₂`` and ``tol`` the settling tolerance:
 
