@@ -4,8 +4,12 @@ Every executor takes chunks of ``(config_hash, config)`` pairs and yields, chunk
 they finish, one result dict per run::
 
     {"config_hash", "config", "status": "ok" | "diverged" | "failed", "metrics": dict | None,
-     "error": str | None, "wall_s", "started", "finished", "worker": "host:pid",
-     "engine", "trajectory": bytes | None}
+     "metrics_json": str | None, "error": str | None, "wall_s", "started", "finished",
+     "worker": "host:pid", "engine", "trajectory": bytes | None}
+
+``metrics`` is plain JSON (non-finite numbers as ``None``); ``metrics_json`` its text as the
+store writes it, serialised once in the worker (:func:`codesign.sweep.store.plain_metrics`;
+optional: the store serialises ``metrics`` when it is absent).
 
 A run never raises: an exception becomes ``status = "failed"`` with ``"Type: first line"``.
 Workers only compute; the parent alone writes the store.
@@ -33,8 +37,7 @@ import numpy as np
 
 from codesign.errors import CodesignError
 from codesign.sweep import lifeline
-from codesign.sweep.store import utc_now
-from codesign.tables import jsonable
+from codesign.sweep.store import plain_metrics, utc_now
 
 __all__ = [
     "Item",
@@ -44,6 +47,7 @@ __all__ = [
     "DaskExecutor",
     "run_one",
     "run_chunk",
+    "start_forkserver",
     "check_engine",
     "failed_result",
     "ENGINES",
@@ -112,7 +116,7 @@ def run_one(base: Mapping[str, Any], item: Item, keep_trajectory: bool = False) 
             warnings.simplefilter("ignore")  # Δ beyond ΔᵀΔ ≤ I is the point of a sweep
             study = build_study(run_table(base, config), warn=False)
             run = run_controller(study, config["controller"])
-        out["metrics"] = jsonable(run.metrics, finite=True)
+        out["metrics"], out["metrics_json"] = plain_metrics(run.metrics)
         out["status"] = "diverged" if run.metrics["status"] == "diverged" else "ok"
         if keep_trajectory:
             out["trajectory"] = _trajectory_blob(run.trajectory)
@@ -167,12 +171,14 @@ def run_chunk(
                 failed_result(item, f"CompiledEngine: unknown status {status!r}", engine)
             )
             continue
+        metrics, text = plain_metrics(o.get("metrics"))
         results.append(
             {
                 "config_hash": item[0],
                 "config": item[1],
                 "status": status,
-                "metrics": None if o.get("metrics") is None else jsonable(o["metrics"], finite=True),
+                "metrics": metrics,
+                "metrics_json": text,
                 "error": o.get("error"),
                 "wall_s": wall,
                 "started": started,
@@ -213,6 +219,27 @@ class SerialExecutor:
             yield run_chunk(base, chunk, engine, keep_trajectory)
 
 
+def start_forkserver() -> bool:
+    """Start the local workers' forkserver now, if the platform has one (idempotent): it
+    imports :mod:`.lifeline` (it dies with this process) and :mod:`.preload` (what every worker
+    imports, once there instead of once per worker), beside whatever this process does next.
+
+    Returns
+    -------
+    bool
+        Whether there is a forkserver (else workers are spawned).
+    """
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return False
+    from multiprocessing import forkserver
+
+    os.environ[lifeline.ENV] = str(os.getpid())  # not inherited from a parent codesign
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["codesign.sweep.lifeline", "codesign.sweep.preload"])
+    forkserver.ensure_running()
+    return True
+
+
 class ProcessExecutor:
     """Local worker processes (``forkserver``: workers share no file descriptor, lock or
     SQLite handle with the parent).
@@ -231,13 +258,7 @@ class ProcessExecutor:
         self.jobs = max(1, jobs or os.cpu_count() or 1)
         # same signature as run_chunk; a seam for fault-injection tests
         self.task = task or run_chunk
-        methods = multiprocessing.get_all_start_methods()
-        self._ctx = multiprocessing.get_context(
-            "forkserver" if "forkserver" in methods else "spawn"
-        )
-        if "forkserver" in methods:  # the forkserver dies with this process (.lifeline)
-            os.environ[lifeline.ENV] = str(os.getpid())  # not inherited from a parent codesign
-            self._ctx.set_forkserver_preload(["codesign.sweep.lifeline"])
+        self._ctx = multiprocessing.get_context("forkserver" if start_forkserver() else "spawn")
 
     def run(
         self,
