@@ -52,6 +52,7 @@ import casadi as ca
 import numpy as np
 
 from codesign.codegen import c_compiler, compile_function
+from codesign.diagnostics import row_norms
 from codesign.errors import CodesignError
 from codesign.imsmc_graph import FLAGS, SUB_CODES, ImsmcGraph
 from codesign.imsmc_setup import ImsmcConfig, ImsmcSetup, imsmc_summary
@@ -236,7 +237,7 @@ class CompiledImsmc:
             self.layout, final_w, counts, counts_by_status, int(t["iters"].sum()),
             float(np.abs(G).max()) if G.size else 0.0,
             float(t["G_tried"].max()) if G.size else 0.0,
-            float(np.linalg.norm(G, axis=1).max()) if G.size else 0.0,
+            float(row_norms(G).max()) if G.size else 0.0,
             {"compiled_iters": self.iters, "compiled_adaptive": self.adaptive},
         )
 

@@ -51,6 +51,7 @@ __all__ = [
     "StepRejecter",
     "StepDiagnostics",
     "StepDiagnoser",
+    "row_norms",
     "scaling_path",
     "singular_summary",
     "unattained",
@@ -204,7 +205,7 @@ class StepDiagnoser:
     def __call__(self, sub: SubProblem, w: np.ndarray, p: np.ndarray, w_used: np.ndarray) -> StepDiagnostics:
         """The diagnostics of one step: the reference :meth:`batch` equals."""
         lay = self.layout
-        G_norm = float(np.linalg.norm(w_used[self._sl_G]))
+        G_norm = float(row_norms(w_used[None, self._sl_G])[0])
         if not (np.isfinite(w).all() and np.isfinite(p).all()):
             return StepDiagnostics(-1, math.nan, G_norm, False, False)
         Jr, g, Jg = (np.array(a, ndmin=2) for a in self._jac(w, p))
@@ -312,9 +313,15 @@ class StepDiagnoser:
         free_mask = np.zeros((K, lay.nw), dtype=bool)
         for i, name in enumerate(names):
             free_mask[np.ix_(sub_id == i, self._free[name])] = True
-        keys = np.concatenate([sub_id[:, None], at_bound & free_mask, active], axis=1).astype(np.int8)
+        bits = np.concatenate([at_bound & free_mask, active], axis=1)
         fin = np.flatnonzero(finite)
-        _, inverse = np.unique(keys[fin], axis=0, return_inverse=True)
+        if bits.shape[1] <= 56:  # one integer per step: a 1-D unique, ~10× faster than by rows
+            weights = np.int64(1) << np.arange(bits.shape[1], dtype=np.int64)
+            code = (sub_id.astype(np.int64) << bits.shape[1]) | (bits.astype(np.int64) * weights).sum(axis=1)
+            _, inverse = np.unique(code[fin], return_inverse=True)
+        else:
+            keys = np.concatenate([sub_id[:, None], bits], axis=1).astype(np.int8)
+            _, inverse = np.unique(keys[fin], axis=0, return_inverse=True)
         for grp in range(int(inverse.max()) + 1 if fin.size else 0):
             ids = fin[inverse.ravel() == grp]
             sub, k0 = subs[ids[0]], ids[0]
@@ -327,7 +334,7 @@ class StepDiagnoser:
             same = cols.size == free.size and stacked.shape == A.shape
             srank = rank[ids] if same and self.has_residual else _summaries(stacked)[0]
             flat[ids] = srank < cols.size
-        G_norm = [math.sqrt(float(r @ r)) for r in W_used[:, self._sl_G]]  # = np.linalg.norm
+        G_norm = row_norms(W_used[:, self._sl_G]).tolist()
         return {
             "jac_rank": np.where(finite, rank, -1).tolist(),
             "jac_cond": np.where(finite, cond, math.nan).tolist(),
@@ -335,6 +342,24 @@ class StepDiagnoser:
             "unattained": (finite & ray).astype(int).tolist(),
             "ill_posed": (finite & (ray | flat)).astype(int).tolist(),
         }
+
+
+def row_norms(M: np.ndarray) -> np.ndarray:
+    """The 2-norm of each row of ``M``: numpy's own reduction, the same bits on every CPU
+    (``np.linalg.norm`` of a single vector calls BLAS ``ddot``, whose FMA kernels round
+    differently from one CPU to another).
+
+    Parameters
+    ----------
+    M : numpy.ndarray
+        ``K × n``.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``K`` norms.
+    """
+    return np.linalg.norm(M, axis=1)
 
 
 def _scale_rows(W: np.ndarray, layout: Layout, t: float) -> np.ndarray:

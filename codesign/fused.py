@@ -27,6 +27,7 @@ import casadi as ca
 import numpy as np
 
 from codesign.codegen import c_compiler, compile_function
+from codesign.diagnostics import row_norms
 from codesign.imsmc_graph import FLAGS, SUB_CODES, ImsmcGraph
 from codesign.imsmc_setup import ImsmcSetup, fused_config_reason
 from codesign.problem import FastFunction
@@ -219,14 +220,13 @@ class FusedStep:
         found = sub_code > 0
         W_at = np.where(found[:, None], A[:, n_codes + 1 : n_codes + 1 + nw], w)
         subs = [_SUBS[i] for i in np.where(found, sub_code - 1, last)]
-        sq = np.einsum("ij,ij->i", G, G)  # the row of the largest ‖G‖, then numpy's own norm of it
         extra = {
             "counts": counts,
             "status": Counter(status),
             "iters": int(flag["iters"].sum()),
             "max_abs_G": float(np.abs(G).max()) if G.size else 0.0,
             "max_abs_G_tried": float(flag["G_tried"].max()) if G.size else 0.0,
-            "max_G_norm": float(np.linalg.norm(G[int(np.argmax(sq))])) if G.size else 0.0,
+            "max_G_norm": float(row_norms(G).max()) if G.size else 0.0,
             "points": (subs, W_at, A[:, n_codes + 1 + nw :], w),
         }
         return cols, extra

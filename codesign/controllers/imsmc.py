@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from codesign.controllers.base import StepOutput, jsonable, register_controller
-from codesign.diagnostics import StepDiagnoser, StepRejecter
+from codesign.diagnostics import StepDiagnoser, StepRejecter, row_norms
 from codesign.errors import ConfigError
 from codesign.formulation import formulation_spec
 from codesign.fused import FusedStep, fused_reason
@@ -237,7 +237,7 @@ class ImsmcController:
             }
         )
         extra.update(zip(self._varpi_cols, varpi.tolist(), strict=True))
-        self._max_G_norm = max(self._max_G_norm, float(np.linalg.norm(Gw)))
+        self._max_G_norm = max(self._max_G_norm, float(row_norms(Gw[None, :])[0]))
         extra["solve_us"] = sum(r.time_s for _, r in results) * 1e6
         return StepOutput(u=u, s=s, extra=extra)
 
