@@ -96,18 +96,23 @@ def _key(setup: ImsmcSetup, codegen: bool | None, compact: bool) -> tuple[Any, .
 
 
 def _built(setup: ImsmcSetup, codegen: bool | None) -> tuple[ca.Function, dict[str, slice]]:
-    """The step Function (C or VM) and its ``yc`` rows for this problem, built once per
-    process (:func:`_key`)."""
+    """The step Function (C or VM), ``(zc, x) → (zc_next, yc, aux)`` as one vector, and where
+    each part and row of ``yc`` is in it, for this problem, built once per process
+    (:func:`_key`)."""
     compact = codegen is not False and c_compiler() is not None
     key = _key(setup, codegen, compact)
     if key not in _BUILT:
         graph = ImsmcGraph(setup, 0, False, exact=True, compact=compact)
-        nx = setup.layout.nx
-        rows = {k: slice(v.start - nx, v.stop - nx) for k, v in graph.rows.items() if k != "x"}
+        # one output vector (zc_next, yc, aux): one copy a step into the run's row buffer
+        zc, x = graph.controller_step.mx_in()
+        packed = ca.Function("imsmc_fused_step", [zc, x], [ca.vertcat(*graph.controller_step(zc, x))])
+        nzc = graph.nz - setup.layout.nx
+        rows = {k: slice(v.start - setup.layout.nx + nzc, v.stop - setup.layout.nx + nzc)
+                for k, v in graph.rows.items() if k != "x"}
+        rows["zc"], rows["aux"] = slice(0, nzc), slice(nzc + graph.ny - setup.layout.nx, packed.nnz_out(0))
         if len(_BUILT) >= _MAX_BUILT:
             del _BUILT[next(iter(_BUILT))]
-        _BUILT[key] = (compile_function(graph.controller_step, codegen), rows,
-                       solver_plugin(setup.config.solver))
+        _BUILT[key] = (compile_function(packed, codegen), rows, solver_plugin(setup.config.solver))
     fn, rows, _ = _BUILT[key]
     return fn, rows
 
@@ -129,7 +134,7 @@ class FusedStep:
         self._fn = FastFunction(self.function)
         nx, nu = lay.nx, lay.nu
         rows = self.rows
-        self._u, self._s = rows["u"], rows["s"]
+        self._u, self._s, self._sl_zc = rows["u"], rows["s"], rows["zc"]
         self._z0 = np.concatenate(
             [np.zeros(2 * nx * lay.N + nu * lay.N), setup.w0, np.zeros(2 * nu), [1.0]]
         )
@@ -138,20 +143,20 @@ class FusedStep:
 
     def reset(self) -> None:
         """Empty data table, ``w = w0``, no rows."""
-        self._zc = self._z0.copy()
-        self._rows: list[np.ndarray] = []
-        self._aux: list[np.ndarray] = []
+        self._zc = self._z0
+        self._buf = np.empty((256, self.function.nnz_out(0)))
+        self._n = 0
         self._us: list[float] = []
 
     @property
     def w(self) -> np.ndarray:
         """The decision vector ``(L, G, μ0)`` after the last step."""
-        return self._zc[self._sl_w]
+        return self._zc[self._sl_w].copy()
 
     @property
     def steps(self) -> int:
         """Steps taken since :meth:`reset`."""
-        return len(self._rows)
+        return self._n
 
     def step(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One step of Algorithm 1.
@@ -164,15 +169,17 @@ class FusedStep:
         Returns
         -------
         tuple of numpy.ndarray
-            ``(u(k), s(k))``.
+            ``(u(k), s(k))``, views of the run's row buffer (never written again).
         """
         t0 = time.perf_counter()
-        zc, yc, aux = self._fn(self._zc, x)
+        out = self._fn(self._zc, x)[0]
         self._us.append((time.perf_counter() - t0) * 1e6)
-        self._zc[:] = zc
-        row = yc.copy()
-        self._rows.append(row)
-        self._aux.append(aux.copy())
+        if self._n == len(self._buf):  # grow: the rows already written stay where they are
+            self._buf = np.concatenate([self._buf, np.empty_like(self._buf)])
+        row = self._buf[self._n]
+        row[:] = out
+        self._n += 1
+        self._zc = row[self._sl_zc]  # the next call copies it into the Function's input
         return row[self._u], row[self._s]
 
     def columns(self) -> tuple[dict[str, list[Any]], dict[str, Any]]:
@@ -186,8 +193,7 @@ class FusedStep:
             ``max_abs_G``, ``max_abs_G_tried``, ``max_G_norm`` and the diagnostics points.
         """
         lay, r = self.layout, self.rows
-        Y = np.array(self._rows).reshape(len(self._rows), -1)
-        A = np.array(self._aux).reshape(len(self._aux), -1)
+        Y, A = self._buf[: self._n], self._buf[: self._n, r["aux"]]
         flag = {f: Y[:, r[f].start] for f in FLAGS}
         G, L, varpi = Y[:, r["G"]], Y[:, r["L"]], Y[:, r["varpi"]]
         codes3 = A[:, :3]
