@@ -3,7 +3,8 @@
 ``marginal = (t(2K) − t(K)) / K`` for a Python closed loop (:func:`codesign.simulate.simulate`,
 controller built once and reset by each run): the cost of one more step, without the fixed
 cost of a run (reset, summary, the diagnostics batch's call overhead). Each repeat times every
-configuration in turn (the better of two runs of each length), so that a change in the
+configuration in turn (the better of two runs of each length, the cyclic GC off inside each
+run as :mod:`timeit` does), so that a change in the
 machine's load touches all of them; the median over repeats is reported, and the ratio to
 IPOPT's median with the same diagnostics setting (issue 14's target: IPOPT over Gauss-Newton
 ≥ 30× with default options).
@@ -11,6 +12,7 @@ IPOPT's median with the same diagnostics setting (issue 14's target: IPOPT over 
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from dataclasses import dataclass, field
@@ -86,9 +88,16 @@ def bench_marginal(study: Any, repeat: int, steps: int = 200) -> list[Marginal]:
             out.append(t)
 
     def run(ctrl: Any, n: int) -> float:
-        t0 = time.perf_counter()
-        simulate(study.plant, ctrl, study.x0, n)
-        return time.perf_counter() - t0
+        # as timeit does: no cyclic GC inside the timing (its pauses scale with whatever else
+        # the process holds, e.g. a Monte Carlo's results, not with the loop)
+        gc.collect()
+        gc.disable()
+        try:
+            t0 = time.perf_counter()
+            simulate(study.plant, ctrl, study.x0, n)
+            return time.perf_counter() - t0
+        finally:
+            gc.enable()
 
     for _ in range(repeat):
         for ctrl, t in built:  # the better of two runs of each length: one load spike is dropped
