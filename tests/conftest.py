@@ -42,3 +42,19 @@ def plant() -> Plant:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+def record_solves(ctrl) -> list:  # noqa: ANN001
+    """Wrap every solver of a Python-step IMSMC controller so that each solve appends
+    ``(sub-problem, v0, p, SolveResult)`` to the returned list. Refuses a fused controller,
+    whose solves run inside one CasADi call: a spy on it would record nothing and the test
+    around it could not fail."""
+    assert ctrl.engine == "python", "record_solves needs imsmc.engine = 'python'"
+    calls: list = []
+    for name, sol in ctrl.solvers.items():
+        def record(v0, p, orig=sol.solve, name=name):  # noqa: ANN001, ANN202
+            res = orig(v0, p)
+            calls.append((name, v0.copy(), p.copy(), res))
+            return res
+        sol.solve = record
+    return calls

@@ -9,7 +9,7 @@ import os
 
 import numpy as np
 import pytest
-from conftest import PAPER_X0, paper_plant
+from conftest import PAPER_X0, paper_plant, record_solves
 
 from codesign import disk_cache
 from codesign.compiled import CompiledImsmc
@@ -33,14 +33,9 @@ def test_adaptive_compiled_solve_is_the_python_solve(solver: str) -> None:
     from codesign.solvers import stationary
 
     plant = paper_plant(0.8)
-    ctrl = make_controller("imsmc", {"solver": solver, "diagnostics": False}, plant.nominal())
-    calls = []
-    for name, sol in ctrl.solvers.items():
-        def record(v0, p, orig=sol.solve, name=name):  # noqa: ANN001, ANN202
-            res = orig(v0, p)
-            calls.append((name, v0.copy(), p.copy(), res))
-            return res
-        sol.solve = record
+    ctrl = make_controller("imsmc", {"solver": solver, "diagnostics": False, "engine": "python"},
+                           plant.nominal())
+    calls = record_solves(ctrl)
     simulate(plant, ctrl, PAPER_X0, 60)
     law = _law({"solver": solver}, 60)
     assert law.adaptive

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import PAPER_X0, paper_plant
+from conftest import PAPER_X0, paper_plant, record_solves
 
 from codesign import compiled as cm
 from codesign.controllers import make_controller
@@ -82,18 +82,13 @@ def test_warm_start_every_solve_matches(solver: str, formulation: str) -> None:
     params = {"solver": solver, "solver_options": {"fixed_iters": 5}, "init": "warm",
               "formulation": formulation}
     ctrl = make_controller("imsmc", {**params, "engine": "python"}, plant.nominal())
-    calls: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]] = []
-    for name, sol in ctrl.solvers.items():
-        def record(v0, p, orig=sol.solve, name=name):  # noqa: ANN001, ANN202
-            res = orig(v0, p)
-            calls.append((name, v0.copy(), p.copy(), res.v.copy()))
-            return res
-        sol.solve = record
+    calls = record_solves(ctrl)
     with np.errstate(all="ignore"):
         simulate(plant, ctrl, PAPER_X0, 40)
     law = _law(params, steps=40)
     checked = 0
-    for name, v0, p, v in calls:
+    for name, v0, p, res in calls:
+        v = res.v
         if not np.isfinite(v).all():
             continue
         vc = np.asarray(law.solves[name].function(v0, p)[0]).ravel()

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import PAPER_X0, paper_plant
+from conftest import PAPER_X0, paper_plant, record_solves
 
 from codesign.codegen import c_compiler
 from codesign.controllers import make_controller
@@ -82,13 +82,7 @@ def _python_solves(solver: str, formulation: str, init: str, opts: dict | None =
     params = {"solver": solver, "formulation": formulation, "init": init, "diagnostics": False,
               "engine": "python", "solver_options": opts or {}}
     ctrl = make_controller("imsmc", params, plant.nominal())
-    calls = []
-    for name, sol in ctrl.solvers.items():
-        def record(v0, p, orig=sol.solve, name=name):  # noqa: ANN001, ANN202
-            res = orig(v0, p)
-            calls.append((name, v0.copy(), p.copy(), res))
-            return res
-        sol.solve = record
+    calls = record_solves(ctrl)
     with np.errstate(all="ignore"):
         simulate(plant, ctrl, PAPER_X0, steps)
     return ctrl, calls
