@@ -47,7 +47,7 @@ def test_step_solve(benchmark, step0, name: str) -> None:  # noqa: ANN001
 
 
 def test_step_solve_compiled(benchmark, step0) -> None:  # noqa: ANN001
-    from codesign.compiled import UnrolledSolve
+    from codesign.unrolled import UnrolledSolve
 
     sub, p = step0
     solve = UnrolledSolve(sub, "gauss-newton", make_solver("gauss-newton", sub, {}).options, 2)
