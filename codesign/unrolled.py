@@ -43,6 +43,8 @@ __all__ = ["STATUSES", "UnrolledSolve", "finite"]
 
 
 def _cube(t: Any) -> Any:
+    """``t·t·t``, as :class:`codesign.solvers.lm.LevenbergMarquardt` writes it (``t ** 3``
+    is C's ``pow``, which rounds differently)."""
     return t * t * t
 
 #: the ``status`` output of an exact solve indexes this tuple (the Python solvers' statuses;
@@ -332,7 +334,7 @@ class UnrolledSolve:
         rho = (f - ft) / pred
         step = ca.Function("lm_step", [vs, ls, ns, ps], [
             ca.if_else(good, vt, vs),
-            ca.if_else(conv, ls, ca.if_else(good, ls * ca.fmax(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3), ls * ns)),
+            ca.if_else(conv, ls, ca.if_else(good, ls * ca.fmax(1.0 / 3.0, 1.0 - _cube(2.0 * rho - 1.0)), ls * ns)),
             ca.if_else(conv, ns, ca.if_else(good, 2.0, 2.0 * ns)),
             conv, opt,
         ])

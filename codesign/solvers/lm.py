@@ -71,7 +71,7 @@ class LevenbergMarquardt(LeastSquaresSolver):
             if pred > 0 and ft < f:
                 rho = (f - ft) / pred
                 v = vt
-                t = 2.0 * rho - 1.0
+                t = 2.0 * rho - 1.0  # t·t·t, not t ** 3: the unrolled (CasADi) LM rounds alike
                 lam *= max(1.0 / 3.0, 1.0 - t * t * t)
                 nu = 2.0
                 if not fixed and float(np.abs(s).max()) <= xtol * (1.0 + float(np.abs(v).max())):
