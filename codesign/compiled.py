@@ -59,6 +59,7 @@ from codesign.imsmc_setup import ImsmcConfig, ImsmcSetup, imsmc_summary
 from codesign.plant import NominalModel, Plant
 from codesign.problem import FastFunction
 from codesign.simulate import DIVERGENCE_THRESHOLD
+from codesign.unrolled import UNROLLED_SOLVERS
 
 __all__ = [
     "DEFAULT_ITERS",
@@ -74,7 +75,7 @@ __all__ = [
 #: (fixed_iters = 0): the compiled solve then stops at the common stationarity criterion
 #: like the Python solver (:mod:`codesign.unrolled`, adaptive), within this many.
 DEFAULT_ITERS = {"gauss-newton": 8, "lm": 30}
-COMPILED_SOLVERS = ("gauss-newton", "lm")
+COMPILED_SOLVERS = tuple(UNROLLED_SOLVERS)
 
 
 # --- the compiled law ---------------------------------------------------------------------

@@ -281,6 +281,7 @@ class StepDiagnoser:
         g = g.reshape(ng, K).T
         # path test: J at w(t) for every t, feasibility of every w(t), in two mapped calls
         sl = lay.w_slices()
+        # _ray_possible for every step at once
         both = np.array(["L" in sp.blocks and "G" in sp.blocks for sp in subs])
         with np.errstate(invalid="ignore"):
             ray_ok = finite & both & (W[:, sl["L"]] != 0).any(axis=1) & (W[:, sl["G"]] != 0).any(axis=1)

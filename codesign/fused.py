@@ -32,14 +32,12 @@ from codesign.imsmc_graph import FLAGS, SUB_CODES, ImsmcGraph
 from codesign.imsmc_setup import ImsmcSetup, fused_config_reason
 from codesign.problem import FastFunction
 from codesign.solvers import solver_plugin
-from codesign.unrolled import STATUSES
+from codesign.unrolled import STATUSES, UNROLLED_SOLVERS
 
 __all__ = ["FusedStep", "fused_reason"]
 
 _USABLE = (STATUSES.index("ok"), STATUSES.index("fixed"))
 _SUBS = tuple(SUB_CODES[i] for i in sorted(SUB_CODES))  # order of aux's status codes
-#: the solver plug-ins whose iteration the exact unrolled solve reproduces
-_BUILTIN = {"gauss-newton": "codesign.solvers.gauss_newton", "lm": "codesign.solvers.lm"}
 
 
 def fused_reason(setup: ImsmcSetup) -> str | None:
@@ -59,7 +57,7 @@ def fused_reason(setup: ImsmcSetup) -> str | None:
     why = fused_config_reason(cfg)
     if why:
         return why
-    if solver_plugin(cfg.solver).factory.__module__ != _BUILTIN[cfg.solver]:
+    if solver_plugin(cfg.solver).factory.__module__ != UNROLLED_SOLVERS[cfg.solver]:
         return f"imsmc.solver {cfg.solver!r} is a plug-in, not the built-in the fused step unrolls"
     if setup.problem.spec.feasibility_tol is not None:
         return f"formulation {cfg.formulation!r} has hard constraints, checked by the Python step"

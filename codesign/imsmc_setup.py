@@ -40,6 +40,7 @@ from codesign.problem import CoDesignProblem, Layout, build_problem
 from codesign.reaching import deviation
 from codesign.solvers import merge_options, solver_plugin
 from codesign.surface import resolve_surface
+from codesign.unrolled import UNROLLED_SOLVERS
 
 __all__ = ["COUNT_KEYS", "ImsmcConfig", "ImsmcSetup", "fused_config_reason", "imsmc_summary", "sliding_variable"]
 
@@ -71,8 +72,8 @@ def fused_config_reason(config: ImsmcConfig) -> str | None:
     str or None
         The reason.
     """
-    if config.solver not in ("gauss-newton", "lm"):
-        return f"imsmc.solver {config.solver!r} has no fused form (gauss-newton, lm)"
+    if config.solver not in UNROLLED_SOLVERS:
+        return f"imsmc.solver {config.solver!r} has no fused form ({', '.join(UNROLLED_SOLVERS)})"
     if config.reject:
         return "imsmc.reject is checked by the Python step"
     return None

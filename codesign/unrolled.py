@@ -39,7 +39,11 @@ import numpy as np
 from codesign.problem import SubProblem
 from codesign.solvers import make_solver
 
-__all__ = ["STATUSES", "UnrolledSolve", "finite"]
+__all__ = ["STATUSES", "UNROLLED_SOLVERS", "UnrolledSolve", "finite"]
+
+#: the solvers whose iteration :class:`UnrolledSolve` writes out, and the module of the
+#: built-in it reproduces (a plug-in registered under the same name is not it)
+UNROLLED_SOLVERS = {"gauss-newton": "codesign.solvers.gauss_newton", "lm": "codesign.solvers.lm"}
 
 
 def _cube(t: Any) -> Any:

@@ -2,8 +2,9 @@
 
 At step ``k``, with the data table ``X(k) = [x(k) … x(k−N+1)]``, ``X(k−1)``, ``U(k−1)``
 (zero before ``k = 0``, Algorithm 1 step 1), the surface ``s(k) = Ḡ(k) x(k)``,
-``Ḡ(k) = [G(k) I] T`` and the compensator ``ϖ1(k−1)`` (accumulated reaching-law deviation,
-:class:`codesign.reaching.AccumulatedCompensator`, with the μ0 and surface actually used):
+``Ḡ(k) = [G(k) I] T`` and the compensator ``ϖ1(k−1)`` (accumulated reaching-law deviation
+with the μ0 and surface actually used; both by :attr:`codesign.imsmc_setup.ImsmcSetup.
+surface_step`, the Function the fused step calls too):
 
 - outside the band ``‖s(k)‖ > Ω`` (step 2): solve the ``full`` sub-problem for
   ``L(k), G(k+1), μ0(k)``; if the formulation asks for it (``paper``), ``μ0 ≥ 1 → 0.99``,

@@ -1,0 +1,31 @@
+"""The marginal-cost benchmark's bookkeeping (not its timings): every configuration with and
+without diagnostics, one sample per repeat, ratios to IPOPT with the same setting, and each
+row's accuracy (max opt, fallbacks, status) from a real run."""
+
+from __future__ import annotations
+
+import warnings
+
+from codesign.bench_marginal import CONFIGS, Marginal, bench_marginal, marginal_ratios
+from codesign.study import load_study
+
+
+def test_rows_ratios_and_accuracy() -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rows = bench_marginal(load_study("example1-case1", warn=False), repeat=2, steps=20)
+    names = [r.name for r in rows]
+    assert names == [n for n, *_ in CONFIGS] + [f"{n}, no diagnostics" for n, *_ in CONFIGS]
+    assert all(len(r.ns) == 2 for r in rows)
+    assert all("max opt" in r.note and "fallback steps" in r.note for r in rows)
+    engines = {r.name: r.note for r in rows}
+    assert "fused engine" in engines["gauss-newton"] and "python engine" in engines["gauss-newton python"]
+    ratios = marginal_ratios(rows)
+    assert ratios["ipopt"] == 1.0 and ratios["ipopt, no diagnostics"] == 1.0
+
+
+def test_ratio_is_to_ipopt_with_the_same_diagnostics_setting() -> None:
+    rows = [Marginal("ipopt", [400_000]), Marginal("gauss-newton", [10_000]),
+            Marginal("ipopt, no diagnostics", [300_000]), Marginal("gauss-newton, no diagnostics", [5_000])]
+    r = marginal_ratios(rows)
+    assert r["gauss-newton"] == 40.0 and r["gauss-newton, no diagnostics"] == 60.0
